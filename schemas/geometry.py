@@ -88,7 +88,7 @@ def part_mesh(spec: PartSpec, n_around: int = 16, n_cone: int = 6, n_cap: int = 
     # v by arc length along the profile (measured on the a-side silhouette).
     prof = np.array([[s, a] for s, a, _ in rings])
     seg = np.linalg.norm(np.diff(prof, axis=0), axis=1)
-    v_ring = np.concatenate([[0.0], np.cumsum(seg)]) / max(seg.sum(), 1e-12)
+    v_ring = np.clip(np.concatenate([[0.0], np.cumsum(seg)]) / max(seg.sum(), 1e-12), 0.0, 1.0)
     u = np.tile(np.arange(n_around + 1) / n_around, len(rings))
     v = np.repeat(v_ring, n_around + 1)
     uv = np.stack([u, v], axis=1)
