@@ -9,6 +9,7 @@ frame range 0 … N-1 (time code k is decoded frame k).
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -93,6 +94,16 @@ def save_layer(layer: Sdf.Layer, path: str | os.PathLike | None = None) -> None:
             raise OSError(f"USD could not write {target}")
 
 
+def usd_error_summary(exc: Exception) -> str:
+    """The first quoted commentary of a Tf.ErrorException (the parser's own 'file:line:col:
+    message'), without the C++ function names and source locations around it."""
+    text = str(exc)
+    quoted = re.findall(r" : '(.*?)'\s*(?:\n|$)", text, flags=re.S)
+    message = quoted[0] if quoted else text
+    message = re.sub(r"pxrInternal_v[0-9_]+__pxrReserved__::", "", message)
+    return " ".join(message.split())[:300] or "unknown USD error"
+
+
 def open_stage(path: str | os.PathLike) -> Usd.Stage:
     """Open a stage for reading; a missing or unparsable file is a BadInputError (exit 3)."""
     path = Path(path)
@@ -101,11 +112,11 @@ def open_stage(path: str | os.PathLike) -> Usd.Stage:
     try:
         stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
-        first = str(exc).strip().splitlines()
-        detail = first[-1].strip() if first else "parse error"
-        raise BadInputError(f"{path}: not a readable USD stage ({detail})") from None
+        raise BadInputError(
+            f"{path}: not a readable USD stage ({usd_error_summary(exc)}); fix or regenerate the file"
+        ) from None
     if stage is None:
-        raise BadInputError(f"{path}: not a readable USD stage")
+        raise BadInputError(f"{path}: not a readable USD stage; fix or regenerate the file")
     return stage
 
 
