@@ -204,7 +204,7 @@ def build_scene(cfg: SynthConfig, prior: GaitPrior | None = None) -> SynthScene:
 
 def _bvh_motion(cfg: SynthConfig, body: Body, direction: int) -> tuple[Motion, np.ndarray, float, float]:
     """A BVH walk retargeted, aligned to ±X, grounded, (re)timed, and its pose track."""
-    from schemas.mocap.retarget import align_walk, gait_pose_track, load_bvh_motion
+    from schemas.mocap.retarget import align_walk, gait_pose_track, load_bvh_motion, loop_walk
 
     path = Path(cfg.motion)
     if not path.is_file():
@@ -213,17 +213,19 @@ def _bvh_motion(cfg: SynthConfig, body: Body, direction: int) -> tuple[Motion, n
         source = load_bvh_motion(path, body)
     except ValueError as exc:
         raise BadInputError(f"--motion {path}: {exc}") from None
-    source = align_walk(source, body, direction=direction)
-    pose_src, period_src_s = gait_pose_track(source, body)
-    rate = 1.0
-    if cfg.period_frames is not None:
-        rate = (period_src_s * cfg.fps) / cfg.period_frames  # >1 plays the walk faster
+    source = align_walk(source, direction=direction, body=body)
+    try:
+        _, first_period_s = gait_pose_track(source)
+        first_rate = first_period_s * cfg.fps / cfg.period_frames if cfg.period_frames else 1.0
+        # Short clips (a few cycles of mocap) are extended by whole cycles to fill the shot; the
+        # period is then measured on the extended walk, so a requested period holds exactly.
+        needed_s = (cfg.frames - 1) / cfg.fps * first_rate * 1.1 + first_period_s
+        source = loop_walk(source, needed_s)
+        pose_src, period_src_s = gait_pose_track(source)
+    except ValueError as exc:
+        raise BadInputError(f"--motion {path}: {exc}") from None
+    rate = period_src_s * cfg.fps / cfg.period_frames if cfg.period_frames else 1.0  # > 1: faster
     times = np.arange(cfg.frames) / cfg.fps * rate
-    if times[-1] > source.duration_s + 1e-9:
-        raise UsageError(
-            f"--motion {path.name} lasts {source.duration_s:.2f} s, too short for {cfg.frames} frames "
-            f"at {cfg.fps:g} fps{' with that --period' if cfg.period_frames else ''}; ask for fewer frames"
-        )
     motion = source.sample(times).with_fps(cfg.fps)
     src_frames = times * source.fps
     pose = np.interp(src_frames, np.arange(len(pose_src)), np.unwrap(pose_src * 2 * np.pi) / (2 * np.pi)) % 1.0

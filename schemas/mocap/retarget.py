@@ -52,6 +52,7 @@ import numpy as np
 from schemas.body import JOINT_INDEX, JOINT_NAMES, PARENTS, REST_Z_ANGLES, Body
 from schemas.kinematics import matrix_to_quat, quat_about_y, quat_about_z, quat_multiply, quat_to_matrix
 from schemas.mocap.bvh import Bvh, bvh_world_positions, read_bvh
+from schemas.mocap.gait_events import heel_strikes
 from schemas.mocap.sagittal import Landmarks
 from schemas.motion import Motion, place_on_ground
 
@@ -366,3 +367,68 @@ def align_walk(motion: Motion, direction: int = 1, body: Body | None = None) -> 
     tr[:, 0, 0] -= tr[0, 0, 0]
     tr[:, 0, 2] -= tr[0, 0, 2]
     return place_on_ground(Motion(motion.fps, rot, tr), body or _infer_body(motion), per_frame=False)
+
+
+def left_heel_strikes(motion: Motion) -> np.ndarray:
+    """Left heel strikes of a walk in fractional frames, sorted (Zeni: the left ankle furthest
+    ahead of the hip midpoint along the walking direction). ValueError if the walk has fewer
+    than two, i.e. not one full cycle."""
+    _, pos = motion.joint_world()
+    pelvis = 0.5 * (pos[:, JOINT_INDEX["l_thigh"]] + pos[:, JOINT_INDEX["r_thigh"]])
+    travel = pelvis[-1] - pelvis[0]
+    travel[1] = 0.0
+    if np.linalg.norm(travel) < 1e-6:
+        raise ValueError("the motion does not travel horizontally: no gait cycle to find")
+    direction = travel / np.linalg.norm(travel)
+    strikes = np.sort(heel_strikes(pos[:, JOINT_INDEX["l_foot"]], pelvis, direction, motion.fps))
+    if len(strikes) < 2:
+        raise ValueError(
+            f"found {len(strikes)} left heel strike(s) in {motion.duration_s:.2f} s; "
+            "a walk needs at least one full gait cycle"
+        )
+    return strikes
+
+
+def gait_pose_track(motion: Motion) -> tuple[np.ndarray, float]:
+    """Per-frame gait pose p(k) ∈ [0, 1) of a walk, from its left heel strikes.
+
+    p = 0 at each left heel strike and rises linearly to the next; before the first and after
+    the last strike it continues at the neighbouring cycle's rate.
+
+    Returns:
+        (p (T,), mean cycle duration in seconds).
+    """
+    strikes = left_heel_strikes(motion)
+    k = np.arange(motion.frame_count, dtype=np.float64)
+    cycle_index = np.interp(k, strikes, np.arange(len(strikes)))
+    first, last = strikes[1] - strikes[0], strikes[-1] - strikes[-2]
+    before, after = k < strikes[0], k > strikes[-1]
+    cycle_index[before] = (k[before] - strikes[0]) / first
+    cycle_index[after] = len(strikes) - 1 + (k[after] - strikes[-1]) / last
+    period_s = float(np.mean(np.diff(strikes))) / motion.fps
+    return np.mod(cycle_index, 1.0), period_s
+
+
+def loop_walk(motion: Motion, duration_s: float) -> Motion:
+    """Extend a walk to at least `duration_s` by repeating its whole gait cycles.
+
+    The span between the first and the last left heel strike (a whole number of cycles) is
+    replayed after the end with the root advanced by that span's horizontal displacement per
+    repetition, so the walker keeps going at the same speed. The joint rotations at the seam
+    are those of two heel strikes, which agree to the cycle-to-cycle variation of the source.
+    A walk already long enough is returned unchanged.
+    """
+    if motion.duration_s >= duration_s:
+        return motion
+    strikes = left_heel_strikes(motion)
+    a, b = strikes[0] / motion.fps, strikes[-1] / motion.fps
+    span = b - a
+    times = np.arange(int(np.ceil(duration_s * motion.fps)) + 1) / motion.fps
+    reps = np.where(times > b, np.ceil((times - b) / span), 0.0)
+    base = motion.sample(times - reps * span)
+    ends = motion.sample(np.array([a, b]))
+    step = ends.translations[1, 0] - ends.translations[0, 0]
+    step[1] = 0.0
+    tr = base.translations.copy()
+    tr[:, 0] += reps[:, None] * step
+    return Motion(motion.fps, base.rotations, tr)
