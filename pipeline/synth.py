@@ -86,8 +86,12 @@ class SynthConfig:
     """Samples per pixel of the video render."""
     variant: str = "auto"
     """Mitsuba variant for the video render (auto picks cuda → llvm → scalar)."""
-    crf: int = 10
+    crf: int = 6
     """H.264 constant-rate factor of video.mp4 (lower is closer to lossless)."""
+    pix_fmt: str = "yuv444p"
+    """Chroma layout of video.mp4: yuv444p keeps the full colour detail of the synthetic
+    textures (a test input should carry what the truth stage renders); yuv420p plays in more
+    players."""
 
     def validated(self) -> SynthConfig:
         """Return self, or raise UsageError naming the first bad field."""
@@ -282,7 +286,8 @@ def synth(out_dir: str | os.PathLike, cfg: SynthConfig, progress: ProgressFn = n
         root = write_truth_stage(staging, cfg, scene)
         raise_on_errors(validate_stage(root))
         used = {}
-        with VideoWriter(staging / "video.mp4", cfg.width, cfg.height, cfg.fps, crf=cfg.crf) as writer:
+        with VideoWriter(staging / "video.mp4", cfg.width, cfg.height, cfg.fps, crf=cfg.crf,
+                         pix_fmt=cfg.pix_fmt) as writer:
             for k, frame in render_frames(root, spp=cfg.spp, variant=cfg.variant, progress=progress, report=used):
                 writer.write_linear(frame)
         manifest = {

@@ -68,7 +68,8 @@ def garment_texture(
     grain = smooth_noise(rng, size, cutoff=24.0)
     if garment in ("shirt", "trousers"):
         base = palette[garment]
-        weave_f = 48 if garment == "shirt" else 64
+        # A weave coarse enough to resolve at video resolution (a finer one only aliases).
+        weave_f = 14 if garment == "shirt" else 18
         weave = 0.5 * (np.sin(2 * np.pi * weave_f * u) * np.sin(2 * np.pi * weave_f * v))
         shade = 1.0 + 0.22 * folds + 0.08 * grain + 0.06 * weave
         if stripes and garment == "shirt":

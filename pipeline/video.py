@@ -4,7 +4,7 @@ Colour: walkcap's frames are 8-bit R'G'B' code values that `pipeline.colourspace
 sRGB-encoded (linear light goes through the sRGB curve before it reaches a frame, and comes
 back through its inverse). Between those code values and the Y'CbCr planes of a video we
 always use the BT.709 matrix, limited ("MPEG", 16–235) range, and the writer tags the stream
-as BT.709 matrix, primaries and transfer, so a player or ffprobe sees what the pixels are.
+as BT.709 matrix and primaries with the sRGB (IEC 61966-2-1) transfer, so a player or ffprobe sees what the pixels are.
 The reader converts with the matrix and range the stream is tagged with; where a stream
 leaves the matrix unspecified it guesses as video players do (BT.709 for HD, BT.601 for SD,
 ≤ 576 lines) and assumes limited range. Frames written here are always tagged, so they read
@@ -47,6 +47,9 @@ DEFAULT_CRF = 16
 """x264 constant rate factor: 0 is lossless, 51 worst; 16 is visually transparent."""
 
 DEFAULT_PRESET = "medium"
+PIXEL_FORMATS = ("yuv420p", "yuv444p")
+"""yuv420p plays everywhere; yuv444p (High 4:4:4) keeps full chroma, for synthetic test inputs
+whose fine colour detail 4:2:0 would blur."""
 DEFAULT_MAX_FRAME_PIXELS = 8192 * 8192
 """Largest video frame (width × height) walkcap decodes unless told otherwise."""
 
@@ -61,6 +64,7 @@ _TO_YUV = Interpolation.BICUBIC | Interpolation.ACCURATE_RND | Interpolation.FUL
 _TO_RGB = Interpolation.BICUBIC | Interpolation.ACCURATE_RND | Interpolation.FULL_CHR_H_INT
 
 _AVCOL_BT709 = 1  # AVColorPrimaries / AVColorTransferCharacteristic / AVColorSpace "BT709"
+_AVCOL_TRC_SRGB = 13  # AVColorTransferCharacteristic "IEC61966_2_1": our code values are sRGB-encoded
 _AVCOL_RANGE_MPEG = 1
 _AVCOL_RANGE_JPEG = 2
 
@@ -269,15 +273,18 @@ class VideoWriter:
         fps: float | Fraction,
         crf: int = DEFAULT_CRF,
         preset: str = DEFAULT_PRESET,
+        pix_fmt: str = "yuv420p",
     ):
+        if pix_fmt not in PIXEL_FORMATS:
+            raise ValueError(f"pixel format {pix_fmt!r}; valid: {', '.join(PIXEL_FORMATS)}")
         if width < 2 or height < 2 or width % 2 or height % 2:
-            raise ValueError(f"H.264 4:2:0 needs an even width and height, got {width}x{height}")
+            raise ValueError(f"H.264 needs an even width and height, got {width}x{height}")
         if not 0 <= int(crf) <= 51:
             raise ValueError(f"crf must be in 0..51, got {crf}")
         self.path = Path(path)
         self.width, self.height = int(width), int(height)
         self.fps = fps_fraction(fps)
-        self.crf, self.preset = int(crf), preset
+        self.crf, self.preset, self.pix_fmt = int(crf), preset, pix_fmt
         self.frames_written = 0
         self._atomic = None
         self._container = None
@@ -296,12 +303,12 @@ class VideoWriter:
                 options={"crf": str(self.crf), "preset": self.preset,
                          "x264-params": f"threads={ENCODER_THREADS}:mbtree=0"},
             )
-            stream.width, stream.height, stream.pix_fmt = self.width, self.height, "yuv420p"
+            stream.width, stream.height, stream.pix_fmt = self.width, self.height, self.pix_fmt
             cc = stream.codec_context
             cc.thread_count = ENCODER_THREADS
             cc.colorspace = _AVCOL_BT709
             cc.color_primaries = _AVCOL_BT709
-            cc.color_trc = _AVCOL_BT709
+            cc.color_trc = _AVCOL_TRC_SRGB
             cc.color_range = _AVCOL_RANGE_MPEG
             self._stream = stream
         except BaseException as exc:
@@ -343,7 +350,7 @@ class VideoWriter:
             raise ValueError(f"expected uint8 ({self.height}, {self.width}, 3), got {rgb8.dtype} {rgb8.shape}")
         frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb8), format="rgb24")
         yuv = frame.reformat(
-            format="yuv420p",
+            format=self.pix_fmt,
             src_colorspace=Colorspace.ITU709,
             dst_colorspace=Colorspace.ITU709,
             src_color_range=ColorRange.JPEG,

@@ -30,12 +30,6 @@ VIDEO_SUFFIXES = (".mp4",)
 _NOT_A_DIRECTORY = (".mov", ".mkv", ".avi", ".webm", ".m4v", ".png", ".exr", ".jpg", ".jpeg", ".tif", ".tiff")
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def frame_name(frame: int, fmt: str) -> str:
     """File name of frame `frame` in a frames directory (`frame_00012.png`)."""
     return f"frame_{int(frame):05d}.{fmt}"
@@ -118,8 +112,6 @@ def write_frames(
     progress = progress or no_progress
     count = 0
     with atomic_dir(out) as staging:
-        # mkdtemp makes the staging directory 0700; give the result the usual umask permissions.
-        os.chmod(staging, 0o777 & ~_umask())
         for frame, image in frames:
             target = staging / frame_name(frame, fmt)
             if fmt == "png":

@@ -105,7 +105,6 @@ def test_usdskel_joints_land_where_parent_and_child_parts_meet(walker, solo):
     shot = read_shot(stage, range(0, max(FRAMES) + 1), WIDTH, HEIGHT)
     joints = joint_world_positions(stage, range(0, max(FRAMES) + 1))
     for frame in FRAMES:
-        skinned = _usdskel_points(stage, frame)
         for j, name in enumerate(JOINT_NAMES):
             parent = PARENTS[j]
             if parent < 0:

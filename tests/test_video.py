@@ -62,7 +62,7 @@ def test_stream_is_tagged_bt709_and_colours_survive_the_matrix(tmp_path):
     write_video(path, [frame] * 3, 25.0, crf=10)
     with av.open(str(path)) as container:
         cc = container.streams.video[0].codec_context
-        assert (int(cc.colorspace), int(cc.color_primaries), int(cc.color_trc), int(cc.color_range)) == (1, 1, 1, 1)
+        assert (int(cc.colorspace), int(cc.color_primaries), int(cc.color_trc), int(cc.color_range)) == (1, 1, 13, 1)  # BT.709 matrix/primaries, sRGB transfer, limited range
     got = next(iter_frames(path))
     for i, c in enumerate(patches):
         centre = got[H // 2, i * W // 4 + W // 8].astype(int)
