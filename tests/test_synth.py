@@ -92,3 +92,24 @@ def test_synth_is_byte_identical_for_the_same_seed(tmp_path):
         digests.append({p.relative_to(out).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
                         for p in sorted(out.rglob("*")) if p.is_file()})
     assert digests[0] == digests[1]
+
+
+@pytest.mark.parametrize("camera", ["static", "pan", "zoom", "panzoom", "handheld"])
+def test_walkcap_check_passes_on_every_synth_truth_stage(tmp_path, camera):
+    from pipeline.synth import write_truth_stage
+    from pipeline.validate import validate_stage
+
+    cfg = SynthConfig(frames=30, camera=camera, seed=4, direction="left")
+    root = write_truth_stage(tmp_path, cfg, build_scene(cfg))
+    assert [str(f) for f in validate_stage(root)] == []
+
+
+def test_walkcap_check_passes_on_a_bvh_driven_truth_stage(tmp_path, shared_data):
+    from pipeline.synth import write_truth_stage
+    from pipeline.validate import validate_stage
+
+    cfg = SynthConfig(frames=150, camera="pan", motion=str(shared_data / "mocap/xia/neutral_01_000.bvh"), period_frames=34)
+    scene = build_scene(cfg)
+    assert scene.period_frames == pytest.approx(34.0)
+    root = write_truth_stage(tmp_path, cfg, scene)
+    assert [str(f) for f in validate_stage(root)] == []

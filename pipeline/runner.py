@@ -1,0 +1,269 @@
+"""`walkcap capture`: run the capture stages in order into a run directory (DESIGN §3).
+
+Each stage reads the composed stage of the layers below it (plus the video) and authors only
+its own layer, `layers/<stage>.usda`, through a USD edit target; the runner then rewrites the
+root `walker.usda` to sublayer every layer written so far, strongest first (texture, track,
+recognize, preprocess, model). `run.json` records, per stage, its status, timings, warnings,
+fit quality and the digests of what went into it; it is written last and atomically.
+
+Resume: a stage is skipped on `--resume` when its input digest (video digest, frame range,
+processing size, its config section and version, the shared capture settings, and the
+digests of the layers below it) equals the one recorded in run.json and every file it
+listed still has its recorded sha256. Every file is written atomically (temporary + rename),
+and leftovers of a killed run are swept at the start.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+from pipeline import __version__
+from pipeline.atomic import sweep_leftovers, write_text
+from pipeline.config import digest as config_digest
+from pipeline.config import to_dict
+from pipeline.errors import BadInputError, UsageError, ValidationFailed
+from pipeline.frames import FrameSource
+from pipeline.progress import FrameProgress, ProgressFn
+
+RUN_FORMAT = "walkcap-run"
+RUN_VERSION = 1
+RUN_JSON = "run.json"
+LIBRARIES = ("usd-core", "OpenImageIO", "colour-science", "opencv-contrib-python-headless", "torch",
+             "kornia", "mitsuba", "drjit", "av", "numpy", "scipy")
+
+
+@dataclass(frozen=True)
+class StageOutcome:
+    """What a stage reports back besides its layer."""
+
+    files: tuple[str, ...] = ()
+    """Other files it wrote, relative to the run directory (textures, masks)."""
+    quality: dict[str, float] = field(default_factory=dict)
+    """Summary fit figures (go to run.json; the headline one also to walkcap:fit:<stage>)."""
+    per_frame: dict[str, list] = field(default_factory=dict)
+    """Per-frame figures (residuals, flags) for run.json."""
+    warnings: tuple[str, ...] = ()
+
+
+@dataclass
+class StageContext:
+    """Everything a stage's `run` gets: inputs to read and the one layer to write."""
+
+    name: str
+    source: FrameSource
+    run_dir: Path
+    stage: Any
+    """Usd.Stage: the stage's new layer (the edit target) over the layers below it."""
+    layer: Any
+    """Sdf.Layer: this stage's own layer (anonymous until the runner saves it)."""
+    config: Any
+    """This stage's config section."""
+    capture: Any
+    """The whole CaptureConfig (shared settings such as the walker's assumed height)."""
+    progress: Callable[[str], FrameProgress]
+    """progress(label) → a FrameProgress to pass `.update` to a core; close it when done."""
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """A capture stage: its name (= its layer's), version, config section and entry point."""
+
+    name: str
+    version: int
+    run: Callable[[StageContext], StageOutcome]
+    config_key: str | None = None
+
+
+def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def library_versions() -> dict[str, str]:
+    out = {}
+    for name in LIBRARIES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+def _load_previous(run_dir: Path) -> dict:
+    path = run_dir / RUN_JSON
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if data.get("format") == RUN_FORMAT else {}
+
+
+def _still_valid(run_dir: Path, record: dict, input_digest: str) -> bool:
+    if record.get("status") not in ("done", "skipped") or record.get("input_digest") != input_digest:
+        return False
+    for rel, sha in record.get("outputs", {}).items():
+        p = run_dir / rel
+        if not p.is_file() or sha256_file(p) != sha:
+            return False
+    return True
+
+
+def _write_root(run_dir: Path, layer_names: Sequence[str], fps: float, frame_count: int) -> None:
+    from pxr import Sdf
+
+    from pipeline.usd import prims
+    from pipeline.usd.stage import save_layer, set_root_metadata
+
+    root = Sdf.Layer.CreateAnonymous("walker.usda")
+    set_root_metadata(root, fps, frame_count)
+    root.subLayerPaths = [prims.layer_relpath(n) for n in layer_names]
+    save_layer(root, run_dir / prims.ROOT_LAYER)
+
+
+def _stage_over(run_dir: Path, lower: Sequence[str], name: str, fps: float, frame_count: int):
+    """A composed stage: a new anonymous layer for `name` over the existing layers `lower`."""
+    from pxr import Sdf, Usd
+
+    from pipeline.usd.stage import set_layer_metadata, set_root_metadata
+
+    layer = Sdf.Layer.CreateAnonymous(f"{name}.usda")
+    set_layer_metadata(layer, fps)
+    data = dict(layer.customLayerData)
+    data["walkcap:layer"] = name
+    layer.customLayerData = data
+    root = Sdf.Layer.CreateAnonymous("compose.usda")
+    set_root_metadata(root, fps, frame_count)
+    root.subLayerPaths = [layer.identifier] + [str(run_dir / "layers" / f"{n}.usda") for n in lower]
+    stage = Usd.Stage.Open(root)
+    stage.SetEditTarget(layer)
+    return stage, layer
+
+
+def capture(
+    video: str | Path,
+    run_dir: str | Path,
+    cfg: Any,
+    stages: Sequence[StageSpec],
+    model: StageSpec,
+    frames: str | None = None,
+    resume: bool = False,
+    progress_enabled: bool | None = None,
+    log: Callable[[str], None] = lambda line: None,
+) -> dict:
+    """Run `model` then `stages` (weakest first) on `video` into `run_dir`; returns run.json's dict.
+
+    `cfg` is the resolved CaptureConfig: it must have `max_size` and one section per
+    `StageSpec.config_key`; its other fields are shared settings every stage digest includes.
+    """
+    from pipeline.usd import prims
+    from pipeline.usd.stage import save_layer
+    from pipeline.validate import failing, validate_stage
+
+    video = Path(video)
+    run_dir = Path(run_dir)
+    if not video.is_file():
+        raise BadInputError(f"{video}: no such video file")
+    if run_dir.exists() and not run_dir.is_dir():
+        raise UsageError(f"-o {run_dir}: exists and is not a directory")
+    if run_dir.is_dir() and any(run_dir.iterdir()) and not (run_dir / RUN_JSON).is_file() and not resume:
+        if not (run_dir / prims.ROOT_LAYER).exists():
+            raise UsageError(f"-o {run_dir}: directory exists and is not a walkcap run; choose a new one")
+    source = FrameSource.open(video, frames=frames, max_size=cfg.max_size)
+    (run_dir / "layers").mkdir(parents=True, exist_ok=True)
+    for sub in (run_dir, run_dir / "layers", run_dir / prims.TEXTURES_DIR, run_dir / "masks"):
+        sweep_leftovers(sub)
+    previous = _load_previous(run_dir) if resume else {}
+    prev_stages = previous.get("stages", {})
+
+    video_sha = sha256_file(video)
+    shared = {k: v for k, v in to_dict(cfg).items() if k not in {s.config_key for s in stages if s.config_key}}
+    record: dict = {
+        "format": RUN_FORMAT,
+        "version": RUN_VERSION,
+        "walkcap": __version__,
+        "python": platform.python_version(),
+        "libraries": library_versions(),
+        "input": {
+            "file": video.name,
+            "sha256": video_sha,
+            "width": source.info.width,
+            "height": source.info.height,
+            "fps": source.fps,
+            "declared_frames": source.info.frame_count,
+            "frames": [source.start, source.stop],
+            "processing_size": list(source.size),
+        },
+        "config": to_dict(cfg),
+        "stages": {},
+    }
+    fps, n = source.fps, source.frame_count
+    written: list[str] = []  # weakest first
+    upstream_digest = hashlib.sha256(json.dumps(
+        [video_sha, source.start, source.stop, list(source.size), config_digest(shared)]).encode()).hexdigest()
+
+    def progress_factory(label: str) -> FrameProgress:
+        return FrameProgress(label, enabled=progress_enabled)
+
+    for spec in [model, *stages]:
+        section = getattr(cfg, spec.config_key) if spec.config_key else None
+        input_digest = hashlib.sha256(json.dumps(
+            [spec.name, spec.version, upstream_digest, config_digest(section) if section is not None else None]
+        ).encode()).hexdigest()
+        layer_rel = f"layers/{spec.name}.usda"
+        prev = prev_stages.get(spec.name, {})
+        if resume and _still_valid(run_dir, prev, input_digest):
+            entry = dict(prev)
+            entry["status"] = "skipped"
+            record["stages"][spec.name] = entry
+            log(f"{spec.name}: unchanged, skipped (--resume)")
+        else:
+            stage, layer = _stage_over(run_dir, list(reversed(written)), spec.name, fps, n)
+            ctx = StageContext(spec.name, source, run_dir, stage, layer, section, cfg, progress_factory)
+            t0 = time.monotonic()
+            outcome = spec.run(ctx)
+            seconds = time.monotonic() - t0
+            save_layer(layer, run_dir / layer_rel)
+            outputs = {layer_rel: sha256_file(run_dir / layer_rel)}
+            for rel in outcome.files:
+                outputs[rel] = sha256_file(run_dir / rel)
+            entry = {
+                "status": "done",
+                "version": spec.version,
+                "input_digest": input_digest,
+                "seconds": round(seconds, 3),
+                "fps": round(n / seconds, 2) if seconds > 0 else None,
+                "outputs": outputs,
+                "quality": outcome.quality,
+                "warnings": list(outcome.warnings),
+                "per_frame": outcome.per_frame,
+            }
+            record["stages"][spec.name] = entry
+            for w in outcome.warnings:
+                log(f"{spec.name}: warning: {w}")
+            log(f"{spec.name}: {n} frames in {seconds:.1f} s ({n / max(seconds, 1e-9):.1f} fps)")
+        written.append(spec.name)
+        upstream_digest = hashlib.sha256((upstream_digest + entry["outputs"][layer_rel]).encode()).hexdigest()
+        _write_root(run_dir, list(reversed(written)), fps, n)
+
+    complete = len(stages) >= 4
+    findings = validate_stage(run_dir / prims.ROOT_LAYER, partial=not complete)
+    bad = failing(findings)
+    record["validation"] = {"partial": not complete, "errors": [str(f) for f in bad],
+                            "warnings": [str(f) for f in findings if f.severity == "warning"]}
+    write_text(run_dir / RUN_JSON, json.dumps(record, indent=1, sort_keys=True) + "\n")
+    if bad:
+        raise ValidationFailed(f"{bad[0].rule} at {bad[0].path}: {bad[0].message}", bad)
+    return record

@@ -1,0 +1,117 @@
+"""The capture runner: layer order, run.json, resume by digests, atomic outputs."""
+
+import json
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pytest
+from pxr import Usd
+
+from pipeline.model_layer import MODEL_SPEC
+from pipeline.runner import StageOutcome, StageSpec, capture
+from pipeline.usd.camera import author_camera
+from pipeline.usd.shot_info import author_shot_info
+from pipeline.video import VideoWriter
+
+
+@dataclass(frozen=True)
+class DummyConfig:
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class DummyCapture:
+    max_size: int = 64
+    walker_height_m: float = 1.7
+    preprocess: DummyConfig = field(default_factory=DummyConfig)
+
+
+CALLS: list[str] = []
+
+
+def run_dummy(ctx):
+    from pipeline.camera_model import CameraTrack, look_at
+
+    CALLS.append(ctx.name)
+    n = ctx.source.frame_count
+    frames = list(ctx.source.frames())
+    assert len(frames) == n and frames[0].shape == (48, 64, 3)
+    w, h = ctx.source.info.width, ctx.source.info.height
+    mats = np.stack([look_at(np.array([ctx.config.offset, 1.0, 5.0]), np.array([ctx.config.offset, 1.0, 0.0]))] * n)
+    author_camera(ctx.stage, CameraTrack(w, h, mats, np.full(n, 100.0), w / 2, h / 2))
+    author_shot_info(ctx.stage, w, h, ctx.source.fps, n, ctx.source.path.name)
+    tex = ctx.run_dir / "textures" / "x.txt"
+    tex.parent.mkdir(exist_ok=True)
+    tex.write_text("x")
+    return StageOutcome(files=("textures/x.txt",), quality={"score": 1.0}, warnings=("just a test",))
+
+
+SPEC = StageSpec("preprocess", 1, run_dummy, "preprocess")
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory):
+    path = tmp_path_factory.mktemp("v") / "clip.mp4"
+    rng = np.random.default_rng(0)
+    with VideoWriter(path, 128, 96, 25.0) as vw:
+        for _ in range(10):
+            vw.write(rng.integers(0, 255, (96, 128, 3), dtype=np.uint8))
+    return path
+
+
+def test_capture_writes_layers_root_and_run_json(tmp_path, video):
+    CALLS.clear()
+    out = tmp_path / "run"
+    record = capture(video, out, DummyCapture(), [SPEC], MODEL_SPEC)
+    assert CALLS == ["preprocess"]
+    stage = Usd.Stage.Open(str(out / "walker.usda"))
+    assert stage.GetRootLayer().subLayerPaths == ["./layers/preprocess.usda", "./layers/model.usda"]
+    assert stage.GetTimeCodesPerSecond() == 25 and stage.GetEndTimeCode() == 9
+    assert stage.GetPrimAtPath("/Shot/Camera") and stage.GetPrimAtPath("/Shot/Walker/Skel")
+    saved = json.loads((out / "run.json").read_text())
+    assert saved == json.loads(json.dumps(record))
+    assert saved["stages"]["preprocess"]["status"] == "done"
+    assert saved["stages"]["preprocess"]["warnings"] == ["just a test"]
+    assert saved["input"]["processing_size"] == [64, 48]
+    assert saved["validation"]["partial"] is True and saved["validation"]["errors"] == []
+    assert not [p for p in out.rglob(".walkcap-tmp-*")]
+
+
+def test_resume_skips_unchanged_stages_and_reruns_changed_ones(tmp_path, video):
+    out = tmp_path / "run"
+    capture(video, out, DummyCapture(), [SPEC], MODEL_SPEC)
+    first = (out / "layers" / "preprocess.usda").read_bytes()
+    CALLS.clear()
+    record = capture(video, out, DummyCapture(), [SPEC], MODEL_SPEC, resume=True)
+    assert CALLS == [] and record["stages"]["preprocess"]["status"] == "skipped"
+    assert (out / "layers" / "preprocess.usda").read_bytes() == first
+    changed = replace(DummyCapture(), preprocess=DummyConfig(offset=1.0))
+    record = capture(video, out, changed, [SPEC], MODEL_SPEC, resume=True)
+    assert CALLS == ["preprocess"] and record["stages"]["preprocess"]["status"] == "done"
+    # A file that no longer matches its recorded digest forces a rerun too.
+    (out / "textures" / "x.txt").write_text("tampered")
+    CALLS.clear()
+    capture(video, out, changed, [SPEC], MODEL_SPEC, resume=True)
+    assert CALLS == ["preprocess"]
+
+
+def test_layers_are_byte_identical_across_runs(tmp_path, video):
+    a, b = tmp_path / "a", tmp_path / "b"
+    capture(video, a, DummyCapture(), [SPEC], MODEL_SPEC)
+    capture(video, b, DummyCapture(), [SPEC], MODEL_SPEC)
+    for rel in ("walker.usda", "layers/model.usda", "layers/preprocess.usda"):
+        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+
+
+def test_frame_range_and_refusing_foreign_directories(tmp_path, video):
+    from pipeline.errors import UsageError
+
+    record = capture(video, tmp_path / "r", DummyCapture(), [SPEC], MODEL_SPEC, frames="2:8")
+    assert record["input"]["frames"] == [2, 8]
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    with pytest.raises(UsageError, match="not a walkcap run"):
+        capture(video, foreign, DummyCapture(), [SPEC], MODEL_SPEC)
+    with pytest.raises(UsageError, match="--frames"):
+        capture(video, tmp_path / "r2", DummyCapture(), [SPEC], MODEL_SPEC, frames="5:99")
