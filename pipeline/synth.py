@@ -237,6 +237,20 @@ def _bvh_motion(cfg: SynthConfig, body: Body, direction: int) -> tuple[Motion, n
     return motion, pose, float(period), float(pose[0])
 
 
+def walker_fully_visible(scene: SynthScene) -> np.ndarray:
+    """(T,) bool: every point of the walker's mesh projects inside the frame."""
+    from pipeline.usd.walker import walker_points_world
+
+    pts = walker_points_world(scene.body, scene.motion)
+    cam = scene.camera
+    out = np.zeros(len(pts), dtype=bool)
+    for k in range(len(pts)):
+        px, depth = cam.project(pts[k], k)
+        out[k] = bool((depth > 0).all() and (px[:, 0] >= 0).all() and (px[:, 0] <= cam.width).all()
+                      and (px[:, 1] >= 0).all() and (px[:, 1] <= cam.height).all())
+    return out
+
+
 def write_truth_stage(directory: Path, cfg: SynthConfig, scene: SynthScene) -> Path:
     """Author truth.usda and its layers and textures into `directory`; returns the root path."""
     from pipeline.usd import stage as usd_stage
@@ -262,7 +276,7 @@ def write_truth_stage(directory: Path, cfg: SynthConfig, scene: SynthScene) -> P
     author_part_materials(stage, {n: f"../textures/{n}.png" for n in JOINT_NAMES})
     author_shot_info(stage, cfg.width, cfg.height, cfg.fps, cfg.frames, "synth")
     author_gait(
-        stage, period_frames=scene.period_frames, phase=scene.phase, pose=scene.pose,
+        stage, fully_visible=walker_fully_visible(scene), period_frames=scene.period_frames, phase=scene.phase, pose=scene.pose,
         direction=cfg.direction, height_m=scene.body.height_m, anchors=scene.anchors,
         complement_anchors=scene.complement_anchors, fit={"preprocess": 1.0, "recognize": 1.0, "track": 1.0, "texture": 1.0},
     )

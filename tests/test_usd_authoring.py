@@ -90,3 +90,9 @@ def test_save_layer_is_atomic_and_leaves_no_temporaries(tmp_path):
     save_layer(layer, target)
     assert "def" in target.read_text() or "over" in target.read_text()
     assert [p.name for p in tmp_path.iterdir()] == ["x.usda"]
+
+
+def test_generated_schema_files_are_up_to_date():
+    from schemas.gen_usd_schema import main
+
+    assert main(["--check"]) == 0, "run `python -m schemas.gen_usd_schema` and commit the result"

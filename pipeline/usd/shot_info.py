@@ -49,6 +49,7 @@ def author_gait(
     anchors: Sequence[int] | None = None,
     complement_anchors: Sequence[int] | None = None,
     fit: Mapping[str, float] | None = None,
+    fully_visible: np.ndarray | None = None,
 ) -> None:
     """Author the gait attributes given (others are left as they are) on /Shot/Walker."""
     walker = stage.OverridePrim(prims.WALKER)
@@ -65,6 +66,10 @@ def author_gait(
         a = attr("walkcap:gait:pose")
         for k, p in enumerate(np.asarray(pose, dtype=np.float64)):
             a.Set(float(p) % 1.0, Usd.TimeCode(start_frame + k))
+    if fully_visible is not None:
+        a = attr("walkcap:walker:fullyVisible")
+        for k, v in enumerate(np.asarray(fully_visible, dtype=bool)):
+            a.Set(bool(v), Usd.TimeCode(start_frame + k))
     if direction is not None:
         if direction not in ("left", "right", "unknown"):
             raise ValueError(f"direction {direction!r}; valid: left, right, unknown")
@@ -92,6 +97,8 @@ def read_gait(stage: Usd.Stage, frames: range) -> dict:
     out["phase"] = float(get("walkcap:gait:phase") or 0.0)
     pose_attr = walker.GetAttribute("walkcap:gait:pose")
     out["pose"] = np.array([pose_attr.Get(Usd.TimeCode(k)) or 0.0 for k in frames], dtype=np.float64)
+    vis_attr = walker.GetAttribute("walkcap:walker:fullyVisible")
+    out["fully_visible"] = np.array([bool(vis_attr.Get(Usd.TimeCode(k))) for k in frames])
     out["direction"] = str(get("walkcap:gait:direction") or "unknown")
     out["height_m"] = float(get("walkcap:walker:heightM") or 0.0)
     out["anchors"] = [int(a) for a in (get("walkcap:gait:anchorFrames") or [])]
