@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "synth": ("pipeline.synth_command", "make a synthetic walking shot with its ground-truth stage"),
     "render": ("renders.command", "render a stage with Mitsuba to a video or image frames"),
     "check": ("pipeline.validate_command", "validate a stage against the walkcap USD contract"),
+    "package": ("pipeline.package_command", "package a stage as a flattened .usdz with its textures"),
 }
 """Subcommand → (module, one-line help). Modules are imported only when their command runs."""
 
