@@ -34,7 +34,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="walkcap", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="walkcap",
+        description="Capture a walking person from a monocular video into an OpenUSD asset "
+        "(camera, background, UsdSkel walker, textures) and render it back with Mitsuba.",
+        epilog="Exit codes: 0 ok, 1 internal error, 2 usage, 3 bad input, 4 validation failed.",
+    )
     parser.add_argument("--version", action="version", version=f"walkcap {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
