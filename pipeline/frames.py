@@ -1,28 +1,34 @@
-"""The input video as the stages see it: a frame range, decoded in a stream, at processing size.
+"""The input video as the stages see it: a frame range at processing size, streamed from a cache.
 
-`FrameSource` is cheap to pass around and can be iterated any number of times (each pass
-decodes again from the start, holding one frame at a time), so a stage may make several passes
-over a long video with flat memory. Frames come as uint8 (H, W, 3) sRGB code values, either
-at full size or downscaled (cv2.INTER_AREA) so that the long side is at most `max_size`.
+`FrameSource.open` has the sandboxed decoder (`pipeline.decode_worker`) probe and decode the
+requested range once, resized (cv2.INTER_AREA) so that the long side is at most `max_size`,
+into a raw uint8 cache file; stages then make as many passes as they like over `frames()`,
+which reads one frame at a time from that file (memory stays flat in the number of frames;
+the operating system's page cache, not the process, holds the file). The cache costs
+width × height × 3 bytes per frame on disk (about 0.7 MB at 640×360) and is deleted with
+`close()` unless kept.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from pipeline.errors import BadInputError, UsageError
-from pipeline.video import VideoInfo, iter_frames, probe_video
+from pipeline.errors import UsageError
+from pipeline.video import VideoInfo
+
+DEFAULT_MAX_FRAME_PIXELS = 8192 * 8192
+DEFAULT_MAX_FRAMES = 108_000
+"""An hour at 30 fps."""
 
 
 def parse_frame_range(text: str | None, frame_count: int) -> tuple[int, int]:
     """'A:B' (Python slice semantics, either side optional) → (start, stop) within the video."""
-    if not text:
+    if not text or text == ":":
         return 0, frame_count
     try:
         a, b = text.split(":")
@@ -35,42 +41,52 @@ def parse_frame_range(text: str | None, frame_count: int) -> tuple[int, int]:
     return start, stop
 
 
-def processing_scale(width: int, height: int, max_size: int | None) -> float:
-    """Factor (≤ 1) that brings the long side down to `max_size` pixels, with even sides."""
+def processing_size(width: int, height: int, max_size: int | None) -> tuple[int, int]:
+    """The processing raster: the long side brought down to `max_size` (never up)."""
     if not max_size or max(width, height) <= max_size:
-        return 1.0
+        return width, height
     if max_size < 32:
         raise UsageError(f"--max-size {max_size}: too small to see a walker; use 32 or more")
-    return max_size / max(width, height)
+    s = max_size / max(width, height)
+    return max(int(round(width * s)), 1), max(int(round(height * s)), 1)
 
 
 @dataclass(frozen=True)
 class FrameSource:
-    """A streamed frame range of one video file."""
+    """A decoded frame range of one video, at processing size, in a raw cache file."""
 
     path: Path
+    """The input video."""
     info: VideoInfo
     start: int
     stop: int
-    scale: float = 1.0
-    max_frame_pixels: int = 8192 * 8192
+    size: tuple[int, int]
+    """Processing raster (width, height)."""
+    cache: Path
 
     @classmethod
     def open(
-        cls, path: str | os.PathLike, frames: str | None = None, max_size: int | None = None,
-        max_frame_pixels: int = 8192 * 8192,
+        cls,
+        path: str | os.PathLike,
+        cache_dir: str | os.PathLike,
+        frames: str | None = None,
+        max_size: int | None = None,
+        max_frame_pixels: int = DEFAULT_MAX_FRAME_PIXELS,
+        max_frames: int = DEFAULT_MAX_FRAMES,
+        progress: Callable[[int, int], None] | None = None,
     ) -> FrameSource:
+        """Probe and decode (in a sandboxed child) into `cache_dir`; BadInputError on bad input."""
+        from pipeline.decode_worker import decode_to_cache
+        from pipeline.errors import BadInputError
+
         path = Path(path)
-        info = probe_video(path)
-        if info.width * info.height > max_frame_pixels:
-            raise BadInputError(
-                f"{path}: frames are {info.width}x{info.height}, more than the {max_frame_pixels}-pixel limit "
-                "(limits.max_frame_pixels); downscale the video first"
-            )
-        if info.frame_count < 2:
-            raise BadInputError(f"{path}: the file declares {info.frame_count} frame(s); walkcap needs a clip")
-        start, stop = parse_frame_range(frames, info.frame_count)
-        return cls(path, info, start, stop, processing_scale(info.width, info.height, max_size), max_frame_pixels)
+        if not path.is_file():
+            raise BadInputError(f"{path}: no such video file")
+        cache_dir = Path(cache_dir)
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        cache = cache_dir / "frames.rgb8"
+        decoded = decode_to_cache(path, cache, frames, max_size, max_frame_pixels, max_frames, progress)
+        return cls(path, decoded.info, decoded.start, decoded.stop, (decoded.width, decoded.height), cache)
 
     @property
     def frame_count(self) -> int:
@@ -81,31 +97,29 @@ class FrameSource:
         return float(self.info.fps)
 
     @property
-    def size(self) -> tuple[int, int]:
-        """Processing raster (width, height)."""
-        return (int(round(self.info.width * self.scale)), int(round(self.info.height * self.scale)))
+    def scale(self) -> float:
+        """Processing pixels per full-resolution pixel along x (≤ 1)."""
+        return self.size[0] / self.info.width
 
     @property
     def scale_xy(self) -> tuple[float, float]:
-        """Exact (x, y) scale between the full and the processing raster. Rounding the sides to
-        whole pixels makes them differ from `scale` by < 0.5 px over the frame; lifting
-        coordinates to full size uses these."""
-        w, h = self.size
-        return (w / self.info.width, h / self.info.height)
+        """Exact (x, y) scale between the full and the processing raster (rounding the sides to
+        whole pixels makes them differ by < 0.5 px over the frame)."""
+        return (self.size[0] / self.info.width, self.size[1] / self.info.height)
 
-    def full_frames(self) -> Iterator[np.ndarray]:
-        """uint8 (H, W, 3) frames of the range at full size."""
-        for k, frame in enumerate(iter_frames(self.path, self.max_frame_pixels, max_frames=None)):
-            if k >= self.stop:
-                return
-            if k >= self.start:
-                yield frame
-
-    def frames(self) -> Iterator[np.ndarray]:
-        """uint8 (h, w, 3) frames of the range at processing size."""
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
+        """uint8 (h, w, 3) frames [start, stop) of the range (indices relative to the range)."""
         w, h = self.size
-        for frame in self.full_frames():
-            if self.scale == 1.0:
-                yield frame
-            else:
-                yield cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA)
+        n = self.frame_count if stop is None else min(stop, self.frame_count)
+        frame_bytes = w * h * 3
+        with open(self.cache, "rb") as fh:
+            fh.seek(start * frame_bytes)
+            for _ in range(start, n):
+                buf = fh.read(frame_bytes)
+                if len(buf) != frame_bytes:
+                    raise OSError(f"{self.cache}: frame cache is shorter than expected (was it modified?)")
+                yield np.frombuffer(buf, dtype=np.uint8).reshape(h, w, 3).copy()
+
+    def close(self) -> None:
+        """Delete the frame cache."""
+        self.cache.unlink(missing_ok=True)

@@ -181,10 +181,26 @@ def capture(
     if run_dir.is_dir() and any(run_dir.iterdir()) and not (run_dir / RUN_JSON).is_file() and not resume:
         if not (run_dir / prims.ROOT_LAYER).exists():
             raise UsageError(f"-o {run_dir}: directory exists and is not a walkcap run; choose a new one")
-    source = FrameSource.open(video, frames=frames, max_size=cfg.max_size)
     (run_dir / "layers").mkdir(parents=True, exist_ok=True)
-    for sub in (run_dir, run_dir / "layers", run_dir / prims.TEXTURES_DIR, run_dir / "masks"):
+    for sub in (run_dir, run_dir / "layers", run_dir / prims.TEXTURES_DIR, run_dir / "masks", run_dir / "cache"):
         sweep_leftovers(sub)
+    with FrameProgress("decode", enabled=progress_enabled) as bar:
+        source = FrameSource.open(video, run_dir / "cache", frames=frames, max_size=cfg.max_size, progress=bar.update)
+    try:
+        return _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log)
+    finally:
+        source.close()
+        try:
+            (run_dir / "cache").rmdir()
+        except OSError:
+            pass
+
+
+def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log) -> dict:
+    from pipeline.usd import prims
+    from pipeline.usd.stage import save_layer
+    from pipeline.validate import failing, validate_stage
+
     previous = _load_previous(run_dir) if resume else {}
     prev_stages = previous.get("stages", {})
 
