@@ -1,0 +1,434 @@
+"""Movers: per-frame foreground mask and its connected regions (paper §IV, walker detection).
+
+Cheng & Moura detect the walker from the difference between each frame and the background
+mosaic warped into that frame, plus the frame-to-frame motion, cleaned up by morphology; they
+omit the details. What this module does, and why:
+
+1. Difference: per-channel absolute difference of 8-bit R'G'B' code values, the largest of the
+   three channels. Gamma-encoded values keep sensor and compression noise roughly uniform
+   across brightness, which one threshold needs (in linear light a dark-trousers-on-grass
+   difference would be tiny and a sky difference huge); taking the largest channel finds a
+   walker that matches the background's brightness but not its colour. (Y'CrCb with weighted
+   chroma scored the same on the synthetic shots and costs three colour conversions.)
+2. Slow lighting change / auto exposure: the background is scaled by the frame's global gain
+   (median frame/background ratio over a sparse sample of background pixels) first.
+3. Small misregistration: each channel's difference is reduced by `tolerance_px` times the
+   background's local range (its 3×3 morphological gradient: what a one-pixel shift can change
+   across a sharp edge), so a pixel whose value the background reaches by a fraction of a
+   pixel's shift is not foreground: the
+   "small-displacement tolerance" of classical background subtraction, absorbing the
+   registration's sub-pixel error and resampling at background edges.
+4. Adaptive threshold: the robust noise level σ = 1.4826·median of the difference over a
+   sparse sample of background pixels (most pixels are background), with hysteresis: regions above
+   max(low_floor, k_lo·σ) are kept when they hold a seed above max(high_floor, k_hi·σ), so faint
+   parts of the silhouette count only when joined to a confident part.
+5. Motion: the difference to the previous frame (registered into this frame by the caller,
+   `previous_in_frame`) also seeds the hysteresis, and alone marks movers where no
+   background is known (mosaic not covered there).
+6. Edge by coverage: a pixel within one pixel of the silhouette's edge is kept when its
+   difference reaches half of the local foreground contrast (the mean difference of the
+   silhouette's interior nearby): an antialiased or blurred edge pixel then counts as walker
+   when the walker covers about half of it, instead of wherever the contrast is high enough
+   to clear a fixed threshold (which inflates high-contrast edges and erodes faint ones).
+   This lifted the median IoU against the true silhouette on synthetic shots from 0.82 to 0.91.
+7. Morphology: a small closing joins the silhouette's pieces, small holes are filled (larger
+   enclosed regions, e.g. between the legs, are real background), specks are dropped.
+8. Cast shadows (optional, off by default): candidate pixels darker than the background by a
+   luma ratio in a band, with the background's chromaticity (a shadow dims, it does not
+   recolour), are dropped (after Cucchiara et al., "Detecting moving objects, ghosts and
+   shadows in video streams", PAMI 2003). On the Sports2D clip it removed the walker's grey
+   trousers along with her shadow, and on the synthetic shots her dark clothes; off, only a
+   short shadow at the feet remains.
+
+Steps 6–7 run on windows around the movers (a few % of the frame), which keeps the whole mask
+near 3 ms at 640×360. Thresholds scale with the raster (fractions of its height or area), so the
+defaults hold from 240 to 720 lines. Pure numpy/OpenCV; one frame at a time; no state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from stages.preprocess.pixels import homography_ours_to_cv
+from stages.preprocess.types import Blob
+from stages.preprocess.walker_config import MoverConfig
+
+_MAD_TO_SIGMA = 1.4826
+_ONES3 = np.ones((3, 3), np.uint8)
+_ONES_1X3 = np.ones((1, 3), np.uint8)
+_COARSE = 4
+"""Block size of the coarse pass that finds the regions worth processing at full resolution."""
+_EDGE_WINDOW = 7
+"""Window (px) over which the local foreground contrast of an edge pixel is averaged."""
+
+
+@dataclass(frozen=True)
+class MoverBlob(Blob):
+    """A Blob with the one shape measure walker selection needs beyond the shared fields.
+
+    (Proposed for `Blob` itself; a subclass here so that `types.py` stays unchanged.)
+    """
+
+    lower_width: float = float("nan")
+    """Horizontal extent (px) of the region's lowest third of rows: the legs' spread, which
+    oscillates at the step frequency in a walking silhouette."""
+
+
+def _check_image(name: str, image: np.ndarray, shape: tuple[int, int] | None = None) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"{name}: expected uint8 (H, W, 3) R'G'B' code values, got {image.dtype} {image.shape}")
+    if shape is not None and image.shape[:2] != shape:
+        raise ValueError(f"{name}: expected shape {shape + (3,)}, got {image.shape}")
+    return image
+
+
+def _check_mask(name: str, mask: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray | None:
+    if mask is None:
+        return None
+    mask = np.asarray(mask)
+    if mask.shape != shape:
+        raise ValueError(f"{name}: expected bool {shape}, got {mask.dtype} {mask.shape}")
+    return mask.astype(bool, copy=False)
+
+
+def _channel_max(e: np.ndarray) -> np.ndarray:
+    """uint8 (H, W): the largest of the three channels of uint8 (H, W, 3) `e`."""
+    h, w = e.shape[:2]
+    # A 1×3 dilation along the interleaved row puts max(R, G, B) of each pixel on its G
+    # sample: one pass over the data instead of a split into planes (15× faster).
+    row_max = cv2.dilate(np.ascontiguousarray(e).reshape(h, w * 3), _ONES_1X3)
+    return np.ascontiguousarray(row_max[:, 1::3])
+
+
+def _difference(f: np.ndarray, b: np.ndarray, tolerance: float) -> np.ndarray:
+    """uint8 (H, W): the largest channel difference, less `tolerance` × b's local range."""
+    e = cv2.absdiff(f, b)
+    if tolerance > 0:
+        spread = cv2.morphologyEx(b, cv2.MORPH_GRADIENT, _ONES3)
+        e = cv2.subtract(e, cv2.convertScaleAbs(spread, alpha=float(tolerance)))
+    return _channel_max(e)
+
+
+def _shadow(f: np.ndarray, b: np.ndarray, idx: tuple[np.ndarray, np.ndarray], cfg: MoverConfig) -> np.ndarray:
+    """bool per candidate pixel `idx`: darker than the background, with its chromaticity."""
+    fv = f[idx].astype(np.float32)
+    bv = b[idx].astype(np.float32) + 1.0
+    ratio = fv / bv
+    mean = ratio.mean(axis=1)
+    dimmed = (mean >= cfg.shadow_min_ratio) & (mean <= cfg.shadow_max_ratio)
+    same_hue = np.max(np.abs(fv - bv * mean[:, None]), axis=1) <= cfg.shadow_chroma_tolerance
+    return dimmed & same_hue
+
+
+def _refine_edge(mask: np.ndarray, diff: np.ndarray, floor: float) -> np.ndarray:
+    """Decide the pixels within one pixel of the silhouette's edge by coverage (step 6)."""
+    m8 = mask.view(np.uint8)
+    inner = cv2.erode(m8, _ONES3)
+    band = cv2.dilate(m8, _ONES3).astype(bool) & ~inner.astype(bool)
+    if not band.any():
+        return mask
+    k = (_EDGE_WINDOW, _EDGE_WINDOW)
+    d = diff.astype(np.float32)
+    inner_f = inner.astype(np.float32)
+    mask_f = m8.astype(np.float32)
+    num_i = cv2.boxFilter(d * inner_f, -1, k, normalize=False)
+    den_i = cv2.boxFilter(inner_f, -1, k, normalize=False)
+    num_m = cv2.boxFilter(d * mask_f, -1, k, normalize=False)
+    den_m = cv2.boxFilter(mask_f, -1, k, normalize=False)
+    # Parts too thin to have an interior (an arm, a foot) use all their pixels nearby.
+    contrast = np.where(den_i >= 3, num_i / np.maximum(den_i, 1), num_m / np.maximum(den_m, 1))
+    keep = band & (d >= np.maximum(0.5 * contrast, floor)) & (den_m > 0)
+    return inner.astype(bool) | keep
+
+
+def _fill_small_holes(mask: np.ndarray, max_area: int) -> np.ndarray:
+    """Fill background regions enclosed by foreground (not reaching the window's border) that
+    are smaller than `max_area` pixels."""
+    if max_area <= 0:
+        return mask
+    _, labels, stats, _ = cv2.connectedComponentsWithStats((~mask).view(np.uint8), connectivity=4)
+    h, w = mask.shape
+    x, y, bw, bh, area = (stats[:, i] for i in range(5))
+    hole = (x > 0) & (y > 0) & (x + bw < w) & (y + bh < h) & (area < max_area)
+    hole[0] = False  # label 0 is the foreground itself
+    return mask | hole[labels]
+
+
+def _drop_specks(mask: np.ndarray, min_area: int) -> np.ndarray:
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_area
+    keep[0] = False
+    return keep[labels]
+
+
+def _merge_boxes(boxes: list[tuple[int, int, int, int]], margin: int, w: int, h: int) -> list[tuple[int, int, int, int]]:
+    """Grow (x0, y0, x1, y1) boxes by `margin`, clip them to the raster, merge those that overlap."""
+    grown = [[max(0, x0 - margin), max(0, y0 - margin), min(w, x1 + margin), min(h, y1 + margin)]
+             for x0, y0, x1, y1 in boxes]
+    i = 0
+    while i < len(grown):
+        a = grown[i]
+        for j in range(i + 1, len(grown)):
+            b = grown[j]
+            if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                grown[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                del grown[j]
+                break
+        else:
+            i += 1
+    return [(a[0], a[1], a[2], a[3]) for a in grown]
+
+
+def _coarse_regions(mask: np.ndarray, min_area: int = 1) -> list[tuple[int, int, int, int, np.ndarray]]:
+    """Split a sparse mask into its coarse regions: [(x0, y0, x1, y1, bool sub-mask)].
+
+    Coarse regions too small to hold `min_area` pixels are left out.
+
+    The mask is max-pooled by `_COARSE` and labelled there (8-connected), which costs a
+    sixteenth of labelling the raster; every 8-connected region of the mask lies inside one
+    coarse region, and each sub-mask holds exactly the mask's pixels of its coarse region.
+    """
+    h, w = mask.shape
+    f = _COARSE
+    hc, wc = -(-h // f), -(-w // f)
+    m8 = mask.view(np.uint8) * np.uint8(255)  # so that one pixel in a block survives averaging
+    if (hc * f, wc * f) != (h, w):
+        padded = np.zeros((hc * f, wc * f), np.uint8)
+        padded[:h, :w] = m8
+        m8 = padded
+    coarse = (cv2.resize(m8, (wc, hc), interpolation=cv2.INTER_AREA) > 0).view(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(coarse, connectivity=8)
+    out = []
+    for j in range(1, n):
+        if stats[j, cv2.CC_STAT_AREA] * f * f < min_area:
+            continue
+        cx, cy, cw, ch = (int(v) for v in stats[j, :4])
+        x0, y0, x1, y1 = cx * f, cy * f, min(w, (cx + cw) * f), min(h, (cy + ch) * f)
+        own = np.repeat(np.repeat(labels[cy:cy + ch, cx:cx + cw] == j, f, axis=0), f, axis=1)
+        out.append((x0, y0, x1, y1, mask[y0:y1, x0:x1] & own[: y1 - y0, : x1 - x0]))
+    return out
+
+
+@dataclass(frozen=True)
+class _FrameStats:
+    gain: float
+    t_low: float
+    t_high: float
+    t_motion: float
+
+
+def _frame_stats(frame, background, valid, previous, pvalid, cfg: MoverConfig) -> _FrameStats:
+    """Gain and thresholds from a sparse sample of the whole frame (so that a window of it,
+    `roi`, is thresholded exactly as the whole frame would be)."""
+    step = max(1, int(cfg.sample_step))
+    fs = frame[::step, ::step].astype(np.float32)
+    bs = background[::step, ::step].astype(np.float32)
+    vs = None if valid is None else valid[::step, ::step]
+    gain = 1.0
+    if cfg.gain_compensation:
+        fsum, bsum = fs.sum(axis=-1), bs.sum(axis=-1)
+        use = (bsum > 48) & (bsum < 720) & (fsum < 750)
+        if vs is not None:
+            use &= vs
+        if use.sum() >= 64:
+            gain = float(np.clip(np.median(fsum[use] / bsum[use]), 0.5, 2.0))
+        if abs(gain - 1.0) <= 0.005:
+            gain = 1.0
+    d = np.abs(fs - gain * bs).max(axis=-1)
+    d = d if vs is None else d[vs]
+    sigma = _MAD_TO_SIGMA * float(np.median(d)) if d.size else 0.0
+    t_motion = float("inf")
+    if previous is not None:
+        ms = np.abs(fs - previous[::step, ::step].astype(np.float32)).max(axis=-1)
+        if pvalid is not None:
+            ms = ms[pvalid[::step, ::step]]
+        m_sigma = _MAD_TO_SIGMA * float(np.median(ms)) if ms.size else 0.0
+        t_motion = max(cfg.motion_floor, cfg.motion_sigmas * m_sigma)
+    return _FrameStats(gain, max(cfg.low_floor, cfg.low_sigmas * sigma), max(cfg.high_floor, cfg.high_sigmas * sigma), t_motion)
+
+
+def mover_mask(
+    frame: np.ndarray,
+    background: np.ndarray,
+    valid: np.ndarray | None = None,
+    previous_frame: np.ndarray | None = None,
+    config: MoverConfig = MoverConfig(),
+    previous_valid: np.ndarray | None = None,
+    roi: tuple[float, float, float, float] | None = None,
+) -> np.ndarray:
+    """Foreground (mover) mask of one frame.
+
+    Args:
+        frame: uint8 (H, W, 3) R'G'B' code values, the processing raster of frame k.
+        background: uint8 (H, W, 3), the background (mosaic) warped into frame k.
+        valid: bool (H, W), where `background` is known (None: everywhere).
+        previous_frame: uint8 (H, W, 3), frame k-1 already registered into frame k's pixels
+            (`previous_in_frame`), or None (no motion cue, e.g. at k = 0).
+        config: thresholds and morphology (`MoverConfig`).
+        previous_valid: bool (H, W), where `previous_frame` is defined (None: everywhere).
+        roi: (x0, y0, x1, y1) walkcap pixels, or None. When given, only this window (grown by
+            a quarter of its size on each side) is computed; thresholds still come from the
+            whole frame, so inside the window the mask equals the whole-frame one except for
+            regions that reach beyond the grown window. For a second pass that only needs the
+            walker (its box from `WalkerTrack.bbox`): about a fifth of the cost.
+
+    Returns:
+        bool (H, W): True on movers (the walker and any other moving thing).
+    """
+    frame = _check_image("frame", frame)
+    shape = frame.shape[:2]
+    background = _check_image("background", background, shape)
+    valid = _check_mask("valid", valid, shape)
+    if valid is not None and valid.all():
+        valid = None
+    pvalid = None
+    if previous_frame is not None:
+        previous_frame = _check_image("previous_frame", previous_frame, shape)
+        pvalid = _check_mask("previous_valid", previous_valid, shape)
+    stats = _frame_stats(frame, background, valid, previous_frame, pvalid, config)
+    if roi is None:
+        return _mask(frame, background, valid, previous_frame, pvalid, config, stats, shape)
+    h, w = shape
+    rx0, ry0, rx1, ry1 = (float(v) for v in roi)
+    gx, gy = 0.25 * (rx1 - rx0) + 8, 0.25 * (ry1 - ry0) + 8
+    x0, y0 = int(np.clip(np.floor(rx0 - gx), 0, w)), int(np.clip(np.floor(ry0 - gy), 0, h))
+    x1, y1 = int(np.clip(np.ceil(rx1 + gx), 0, w)), int(np.clip(np.ceil(ry1 + gy), 0, h))
+    out = np.zeros(shape, bool)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return out
+    win = (slice(y0, y1), slice(x0, x1))
+    crop = lambda a: None if a is None else np.ascontiguousarray(a[win])
+    out[win] = _mask(crop(frame), crop(background), crop(valid), crop(previous_frame), crop(pvalid), config, stats, shape)
+    return out
+
+
+def _mask(f, b, valid, p, pvalid, cfg: MoverConfig, stats: _FrameStats, full_shape: tuple[int, int]) -> np.ndarray:
+    """The mask of (a window of) a frame; sizes scale with the whole raster `full_shape`."""
+    h, w = full_shape
+    shape = f.shape[:2]
+    if cfg.blur_sigma_px > 0:
+        f = cv2.GaussianBlur(f, (0, 0), cfg.blur_sigma_px)
+        b = cv2.GaussianBlur(b, (0, 0), cfg.blur_sigma_px)
+    if stats.gain != 1.0:
+        b = cv2.convertScaleAbs(b, alpha=stats.gain)
+    diff = _difference(f, b, float(cfg.tolerance_px))
+    if valid is not None:
+        diff[~valid] = 0
+    t_low, t_high = stats.t_low, stats.t_high
+    low = diff > t_low
+    seeds = diff > t_high
+
+    if p is not None:
+        if cfg.blur_sigma_px > 0:
+            p = cv2.GaussianBlur(p, (0, 0), cfg.blur_sigma_px)
+        motion = _channel_max(cv2.absdiff(f, p))
+        if pvalid is not None:
+            motion[~pvalid] = 0
+        moving = motion > stats.t_motion
+        seeds |= moving
+        if valid is not None:
+            # No background here: the motion alone says where the movers are.
+            low |= moving & ~valid
+
+    if cfg.shadow_suppression:
+        idx = np.nonzero(low)
+        if idx[0].size:
+            shadow = _shadow(f, b, idx, cfg)
+            low[idx[0][shadow], idx[1][shadow]] = False
+
+    min_area = max(1, int(cfg.min_blob_frac * h * w))
+    kept = np.zeros(shape, bool)
+    boxes = []
+    for x0, y0, x1, y1, sub_low in _coarse_regions(low, max(1, min_area // 2)):
+        sub_seeds = seeds[y0:y1, x0:x1] & sub_low
+        if not sub_seeds.any():
+            continue
+        n, labels, cc_stats, _ = cv2.connectedComponentsWithStats(sub_low.view(np.uint8), connectivity=8)
+        keep = np.zeros(n, bool)
+        keep[labels[sub_seeds]] = True  # hysteresis: regions holding a seed
+        keep[0] = False
+        keep &= cc_stats[:, cv2.CC_STAT_AREA] >= max(1, min_area // 2)
+        if keep.any():
+            kept[y0:y1, x0:x1] |= keep[labels]
+            boxes += [(x0 + int(x), y0 + int(y), x0 + int(x + bw), y0 + int(y + bh)) for x, y, bw, bh, _ in cc_stats[keep]]
+
+    radius = max(1, round(cfg.close_radius_frac * h))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    max_hole = int(cfg.max_hole_frac * h * w)
+    edge_floor = cfg.edge_floor_fraction * t_low
+    out = np.zeros(shape, bool)
+    # Steps 6–7 are local, so on windows with this margin they give the whole-frame result.
+    margin = _EDGE_WINDOW // 2 + radius + 2
+    for x0, y0, x1, y1 in _merge_boxes(boxes, margin, shape[1], shape[0]):
+        sub = kept[y0:y1, x0:x1]
+        sub = _refine_edge(sub, diff[y0:y1, x0:x1], edge_floor)
+        sub = cv2.morphologyEx(sub.view(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
+        sub = _fill_small_holes(sub, max_hole)
+        out[y0:y1, x0:x1] |= _drop_specks(sub, min_area)
+    return out
+
+
+def previous_in_frame(
+    previous_frame: np.ndarray, previous_to_current: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Register frame k-1 into frame k's pixels for `mover_mask`'s motion cue.
+
+    Args:
+        previous_frame: uint8 (H, W, 3) frame k-1.
+        previous_to_current: (3, 3) homography from frame k-1 to frame k pixels (walkcap
+            convention), e.g. inv(motion.to_reference[k]) @ motion.to_reference[k-1].
+
+    Returns:
+        (uint8 (H, W, 3) warped frame, bool (H, W) where it is defined).
+    """
+    previous_frame = _check_image("previous_frame", previous_frame)
+    h, w = previous_frame.shape[:2]
+    hcv = homography_ours_to_cv(previous_to_current)
+    warped = cv2.warpPerspective(previous_frame, hcv, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    ones = np.full((h, w), 255, np.uint8)
+    defined = cv2.warpPerspective(ones, hcv, (w, h), flags=cv2.INTER_NEAREST, borderValue=0) > 0
+    return warped, defined
+
+
+def blobs(mask: np.ndarray, frame_index: int, min_area: int = 1) -> list[MoverBlob]:
+    """Connected regions (8-connected) of a mover mask, largest first.
+
+    Args:
+        mask: bool (H, W) from `mover_mask`.
+        frame_index: k, stored in each Blob.
+        min_area: regions with fewer pixels are skipped.
+
+    Returns:
+        MoverBlobs (Blobs) with bbox (x0, y0, x1, y1) in walkcap pixels (corner origin: pixel
+        i spans [i, i+1)), area in px, centroid (walkcap pixels), touches_edge when the region
+        reaches the raster's border, and lower_width: the horizontal extent (px) of the
+        region's lowest third of rows, the leg-spread cue of walker selection.
+    """
+    mask = np.asarray(mask)
+    if mask.ndim != 2:
+        raise ValueError(f"mask: expected bool (H, W), got {mask.dtype} {mask.shape}")
+    h, w = mask.shape
+    out: list[MoverBlob] = []
+    for x0, y0, _, _, sub in _coarse_regions(mask.astype(bool, copy=False), min_area):
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(sub.view(np.uint8), connectivity=8)
+        for i in range(1, n):
+            x, y, bw, bh, area = (int(v) for v in stats[i])
+            if area < min_area:
+                continue
+            y_low = y + (2 * bh) // 3
+            cols = np.flatnonzero(np.any(labels[y_low:y + bh, x:x + bw] == i, axis=0))
+            gx, gy = x0 + x, y0 + y
+            out.append(MoverBlob(
+                frame=int(frame_index),
+                bbox=(float(gx), float(gy), float(gx + bw), float(gy + bh)),
+                area=float(area),
+                centroid=(float(cents[i, 0]) + x0 + 0.5, float(cents[i, 1]) + y0 + 0.5),
+                touches_edge=bool(gx == 0 or gy == 0 or gx + bw == w or gy + bh == h),
+                lower_width=float(cols[-1] - cols[0] + 1) if cols.size else 0.0,
+            ))
+    out.sort(key=lambda b: -b.area)
+    return out
