@@ -8,13 +8,23 @@ table computed once by colour-science's sRGB EOTF, so per-frame cost is one gath
 
 from __future__ import annotations
 
+import atexit
 import os
+import typing
 from functools import lru_cache
 
 import numpy as np
 
 os.environ.setdefault("COLOUR_SCIENCE__FILTER_USAGE_WARNINGS", "True")
 import colour  # noqa: E402  (after the warning filter above)
+
+# Empty typing's @overload registry at exit, or nanobind reports "leaked 2 instances ... TypeDesc"
+# whenever torch is loaded too. The chain: colour.io.image registers @overload stubs whose
+# __globals__ hold OpenImageIO.ImageSpec (whose methods hold TypeDesc defaults);
+# torch.fx.operator_schemas copies every name in dir(typing), this registry included, into
+# _type_eval_globals; torch's module globals outlive interpreter shutdown (never collected), so the
+# registry, the stubs and ImageSpec are never freed. The registry only serves typing.get_overloads().
+atexit.register(typing.clear_overloads)
 
 
 @lru_cache(maxsize=1)
