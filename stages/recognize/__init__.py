@@ -1,0 +1,98 @@
+"""The recognize stage (Cheng & Moura §V): gait period, phase and pose by contour matching.
+
+The walker of every frame is compared with P model walkers (the body model driven by the gait
+prior) through the phase-filtered, distance-weighted similarity of eq. 8; the per-frame best
+poses are fitted by a robust, wrap-aware line (eq. 9) whose left/right ambiguity is resolved
+from occlusion contours and perspective. Writes `layers/recognize.usda` (gait period, phase,
+per-frame pose, anchors, fit quality, and the joint animation Θ_fit on the preprocess root
+track) and `report/recognize_similarity.png`.
+
+Modules: `config` (RecognizeConfig), `model_walker` (canonical raster, analytic rasterisation),
+`maps` (Γ_M eq. 5, Φ_M eq. 6, data edges and phase), `similarity` (eq. 8), `posture_fit`
+(p_sim, eq. 9, left/right), `core` (the pure pipeline), `plot`, `usd` (the stage's USD edge).
+"""
+
+from __future__ import annotations
+
+from pipeline.runner import StageContext, StageOutcome, StageSpec
+
+STAGE_VERSION = 1
+PLOT_FILE = "report/recognize_similarity.png"
+MASK_FILE = "masks/walker.mkv"
+
+
+def _checked_masks(path, size: tuple[int, int]):
+    """Masks from the preprocess mask video, checked against the processing raster (w, h)."""
+    from pipeline.errors import BadInputError
+    from pipeline.mask_video import iter_masks
+
+    w, h = size
+    for mask in iter_masks(path):
+        if mask.shape != (h, w):
+            raise BadInputError(f"{path}: masks are {mask.shape[1]}x{mask.shape[0]}, the processing raster is "
+                                f"{w}x{h}; rerun preprocess (walkcap capture without --resume)")
+        yield mask
+
+
+def run(ctx: StageContext) -> StageOutcome:
+    """Recognize the walker's gait in `ctx.source` and author this stage's layer into `ctx.stage`."""
+    from pipeline.errors import BadInputError
+    from schemas.gait import load_gait_prior
+    from stages.recognize.config import RecognizeConfig
+    from stages.recognize.core import recognize
+    from stages.recognize.plot import write_similarity_plot
+    from stages.recognize.usd import (
+        author_recognize_layer,
+        read_inputs,
+        recognize_quality,
+    )
+
+    cfg = ctx.config if isinstance(ctx.config, RecognizeConfig) else RecognizeConfig()
+    source = ctx.source
+    n = source.frame_count
+    warnings: list[str] = []
+    inputs = read_inputs(ctx.stage, range(n), source.scale_xy)
+    mask_path = ctx.run_dir / MASK_FILE
+    masks = None
+    if cfg.use_masks:
+        if mask_path.is_file():
+            masks = _checked_masks(mask_path, source.size)
+        else:
+            warnings.append(f"no walker masks at {MASK_FILE}: data edges are taken inside the model walkers' "
+                            "support region instead (more clutter)")
+    bar = ctx.progress("recognize")
+    try:
+        result = recognize(source.frames(), inputs.geometry, inputs.body, load_gait_prior(), inputs.fps, cfg,
+                           masks=masks, progress=bar.update)
+    except ValueError as exc:
+        raise BadInputError(f"recognize: {exc}") from None
+    finally:
+        bar.close()
+    author_recognize_layer(ctx.stage, inputs, result)
+    write_similarity_plot(ctx.run_dir / PLOT_FILE, result)
+    fit = result.fit
+    warnings.extend(result.notes)
+    quality = {
+        "recognize": recognize_quality(result),
+        "period_frames": fit.period_frames,
+        "period_s": fit.period_frames / inputs.fps,
+        "phase": fit.phase,
+        "fit_residual": fit.residual_rms,
+        "inlier_fraction": fit.inlier_fraction,
+        "lr_confidence": fit.lr_confidence,
+        "lr_margin": fit.lr_margin,
+        "lr_agreement": fit.lr_agreement,
+    }
+    per_frame = {
+        "p_sim": [round(float(v), 5) for v in result.p_sim],
+        "p_fit": [round(float(v), 5) for v in fit.p_fit],
+        "similarity_peak": [round(float(v), 5) for v in result.peak],
+        "fit_weight": [round(float(v), 4) for v in fit.weight],
+    }
+    return StageOutcome(files=(PLOT_FILE,), quality={k: float(v) for k, v in quality.items()},
+                        per_frame=per_frame, warnings=tuple(warnings))
+
+
+SPEC = StageSpec("recognize", STAGE_VERSION, run, "recognize")
+
+__all__ = ["SPEC", "STAGE_VERSION", "run"]
