@@ -18,6 +18,7 @@ from pipeline import __version__
 from pipeline.errors import EXIT_INTERNAL, EXIT_USAGE, WalkcapError
 
 COMMANDS: dict[str, tuple[str, str]] = {
+    "capture": ("pipeline.capture_command", "capture a walker from a video into a USD run directory"),
     "synth": ("pipeline.synth_command", "make a synthetic walking shot with its ground-truth stage"),
     "render": ("renders.command", "render a stage with Mitsuba to a video or image frames"),
     "check": ("pipeline.validate_command", "validate a stage against the walkcap USD contract"),

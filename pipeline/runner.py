@@ -31,7 +31,7 @@ from pipeline.config import digest as config_digest
 from pipeline.config import to_dict
 from pipeline.errors import BadInputError, UsageError, ValidationFailed
 from pipeline.frames import FrameSource
-from pipeline.progress import FrameProgress, ProgressFn
+from pipeline.progress import FrameProgress
 
 RUN_FORMAT = "walkcap-run"
 RUN_VERSION = 1
@@ -51,6 +51,8 @@ class StageOutcome:
     per_frame: dict[str, list] = field(default_factory=dict)
     """Per-frame figures (residuals, flags) for run.json."""
     warnings: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    """What the stage found, for the log and run.json (not problems: those are warnings)."""
 
 
 @dataclass
@@ -70,6 +72,8 @@ class StageContext:
     """The whole CaptureConfig (shared settings such as the walker's assumed height)."""
     progress: Callable[[str], FrameProgress]
     """progress(label) → a FrameProgress to pass `.update` to a core; close it when done."""
+    video_digest: str = ""
+    """sha256 of the input video file (authored as the shot's source digest)."""
 
 
 @dataclass(frozen=True)
@@ -169,8 +173,6 @@ def capture(
     `StageSpec.config_key`; its other fields are shared settings every stage digest includes.
     """
     from pipeline.usd import prims
-    from pipeline.usd.stage import save_layer
-    from pipeline.validate import failing, validate_stage
 
     video = Path(video)
     run_dir = Path(run_dir)
@@ -247,7 +249,7 @@ def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_ena
             log(f"{spec.name}: unchanged, skipped (--resume)")
         else:
             stage, layer = _stage_over(run_dir, list(reversed(written)), spec.name, fps, n)
-            ctx = StageContext(spec.name, source, run_dir, stage, layer, section, cfg, progress_factory)
+            ctx = StageContext(spec.name, source, run_dir, stage, layer, section, cfg, progress_factory, video_sha)
             t0 = time.monotonic()
             outcome = spec.run(ctx)
             seconds = time.monotonic() - t0
@@ -264,9 +266,12 @@ def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_ena
                 "outputs": outputs,
                 "quality": outcome.quality,
                 "warnings": list(outcome.warnings),
+                "notes": list(outcome.notes),
                 "per_frame": outcome.per_frame,
             }
             record["stages"][spec.name] = entry
+            for note in outcome.notes:
+                log(f"{spec.name}: {note}")
             for w in outcome.warnings:
                 log(f"{spec.name}: warning: {w}")
             log(f"{spec.name}: {n} frames in {seconds:.1f} s ({n / max(seconds, 1e-9):.1f} fps)")

@@ -120,12 +120,22 @@ def test_pixels_never_seen_without_a_mover_are_not_covered():
     masks = [np.zeros((H, W), bool) for _ in range(n)]
     for m in masks:
         m[60:80, 90:110] = True
-    mosaic = build_mosaic(frames, motion_of(truth), MosaicConfig(mask_dilation_px=0, fill_value=77), masks=masks)
+    mosaic = build_mosaic(frames, motion_of(truth), MosaicConfig(mask_dilation_px=0, fill_value=77, edge_fill_px=0),
+                          masks=masks)
     r2m = mosaic.reference_to_mosaic
     x0, y0 = int(round(r2m[0, 2])), int(round(r2m[1, 2]))
     hole = (slice(y0 + 61, y0 + 79), slice(x0 + 91, x0 + 109))
     assert not mosaic.covered[hole].any()
     assert np.all(mosaic.image[hole] == 77)
+    # With the default edge fill, the hole's rim takes the neighbouring background, its middle
+    # (farther than edge_fill_px from anything seen) keeps the fill value; still not covered.
+    filled = build_mosaic(frames, motion_of(truth), MosaicConfig(mask_dilation_px=0, fill_value=77), masks=masks)
+    assert not filled.covered[hole].any()
+    middle = (slice(y0 + 66, y0 + 74), slice(x0 + 96, x0 + 104))
+    assert np.all(filled.image[middle] == 77)
+    rim = filled.image[y0 + 60, x0 + 91:x0 + 109].astype(int)
+    assert np.abs(rim - filled.image[y0 + 59, x0 + 91:x0 + 109].astype(int)).max() <= 1
+    assert not np.any(np.all(filled.image[y0 + 61, x0 + 92:x0 + 108] == 77, axis=-1))
     _, valid = mosaic_in_frame(mosaic, motion_of(truth), 3, (H, W))
     assert not valid[62:78, 92:108].any() and valid[10:50, 10:50].all()
 

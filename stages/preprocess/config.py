@@ -155,6 +155,10 @@ class MosaicConfig:
     reads outside the frame)."""
     fill_value: int = 128
     """sRGB code value of mosaic pixels that no frame saw without a mover on them."""
+    edge_fill_px: float = 4.0
+    """Unseen mosaic pixels within this distance (mosaic px) of seen ones take the nearest seen
+    value: the frames' `border_px` ring and the thin slivers between footprints, which the
+    rendered plane still shows, get the background's continuation instead of `fill_value`."""
     interpolation: str = "cubic"
     """Resampling of the frames into the mosaic: 'cubic' (keeps the texture's detail: about
     2 dB PSNR over 'linear' on the synthetic pans) or 'linear' (about twice as fast)."""

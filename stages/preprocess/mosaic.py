@@ -267,7 +267,30 @@ def build_mosaic(
     if k != t_count:
         raise ValueError(f"got {k} frames, the motion has {t_count}")
     image, covered = _robust_statistic(reservoir, motion, r2m, polys, wm, hm, width, height, cfg)
-    return Mosaic(image, covered, r2m)
+    return Mosaic(_extend_edges(image, covered, cfg.edge_fill_px), covered, r2m)
+
+
+def _extend_edges(image: np.ndarray, covered: np.ndarray, radius: float) -> np.ndarray:
+    """`image` with uncovered pixels within `radius` of a covered one set to the nearest covered
+    value. The frames' outer ring (`border_px`) is never sampled, yet the plane still shows it
+    in every frame: a grey fill there cost a static real plate 3.5 dB of PSNR. `covered` stays
+    as it is (those pixels were not seen)."""
+    if radius <= 0 or covered.all() or not covered.any():
+        return image
+    dist, labels = cv2.distanceTransformWithLabels((~covered).astype(np.uint8), cv2.DIST_L2, 5,
+                                                   labelType=cv2.DIST_LABEL_PIXEL)
+    # labels number the covered (zero) pixels in raster order; map them back to coordinates.
+    ys, xs = np.nonzero(covered)
+    lut_y = np.zeros(labels.max() + 1, np.int64)
+    lut_x = np.zeros(labels.max() + 1, np.int64)
+    lut_y[labels[ys, xs]] = ys
+    lut_x[labels[ys, xs]] = xs
+    fill = ~covered & (dist <= radius)
+    out = image.copy()
+    fy, fx = np.nonzero(fill)
+    lab = labels[fy, fx]
+    out[fy, fx] = image[lut_y[lab], lut_x[lab]]
+    return out
 
 
 def _robust_statistic(reservoir, motion, r2m, polys, wm, hm, width, height, cfg: MosaicConfig):

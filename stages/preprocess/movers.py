@@ -387,6 +387,8 @@ def previous_in_frame(
     """
     previous_frame = _check_image("previous_frame", previous_frame)
     h, w = previous_frame.shape[:2]
+    if np.array_equal(previous_to_current / previous_to_current[2, 2], np.eye(3)):  # static camera
+        return previous_frame, np.ones((h, w), bool)
     hcv = homography_ours_to_cv(previous_to_current)
     warped = cv2.warpPerspective(previous_frame, hcv, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     ones = np.full((h, w), 255, np.uint8)

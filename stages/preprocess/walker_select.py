@@ -661,6 +661,29 @@ def track_walker(
     return tracker.select(total if motion is not None else k + 1)
 
 
+def mark_partial_views(track: WalkerTrack, fps: float, tolerance: float = 0.15, window_s: float = 1.0) -> WalkerTrack:
+    """`track` with frames whose box is much shorter than the walker's height around them (the
+    walker half hidden behind scenery: a tree, a parked car, the frame's own edge under a
+    moving camera) no longer marked fully visible. The height is compared with the median over
+    the present frames within ±`window_s` (a walker approaching the camera grows slowly);
+    shorter by more than `tolerance` is a partial view."""
+    import dataclasses
+
+    heights = track.bbox[:, 3] - track.bbox[:, 1]
+    present = np.flatnonzero(track.present & np.isfinite(heights))
+    visible = track.fully_visible.copy()
+    half = max(1, int(round(window_s * fps)))
+    for k in np.flatnonzero(visible):
+        near = present[np.abs(present - k) <= half]
+        if heights[k] < (1.0 - tolerance) * np.median(heights[near]):
+            visible[k] = False
+    hidden = int(track.fully_visible.sum() - visible.sum())
+    if not hidden:
+        return track
+    notes = (*track.notes, f"{hidden} frame(s) show the walker partly hidden (box much shorter than around them)")
+    return dataclasses.replace(track, fully_visible=visible, notes=notes)
+
+
 def walking_direction(track: WalkerTrack) -> int:
     """+1 when the walker moves towards +x in the reference frame, -1 towards -x (0: none)."""
     return int(track.direction)

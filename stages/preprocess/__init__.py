@@ -1,0 +1,150 @@
+"""The preprocess stage (Cheng & Moura §IV): camera motion, background mosaic, walker detection,
+selection, pursuit and 3-D placement, from the video alone.
+
+Writes `layers/preprocess.usda` (/Shot/Camera, /Shot/Background, the walker's root track, the
+shot's raster and the walker's per-frame visibility), `textures/background.png` (the mosaic,
+sRGB), `masks/movers.mkv` (every mover, per frame) and `masks/walker.mkv` (the walker alone),
+both at the processing raster, lossless. Per-frame fit figures go to run.json.
+
+Modules: `config` (PreprocessConfig and one table per component), `registration`, `mosaic`,
+`movers`, `walker_select`, `pursuit`, `camera_fit`, `placement` (the cores), `core` (their
+passes, in order), `usd` (the stage's USD edge).
+"""
+
+from __future__ import annotations
+
+from pipeline.runner import StageContext, StageOutcome, StageSpec
+
+STAGE_VERSION = 1
+BACKGROUND_FILE = "textures/background.png"
+MOVERS_FILE = "masks/movers.mkv"
+WALKER_FILE = "masks/walker.mkv"
+
+
+def _ranges(flags) -> str:
+    """'3-7, 12' for the True entries of `flags`."""
+    import numpy as np
+
+    idx = np.flatnonzero(flags)
+    parts, start = [], None
+    for i, k in enumerate(idx):
+        if start is None:
+            start = k
+        if i + 1 == len(idx) or idx[i + 1] != k + 1:
+            parts.append(f"{start}" if start == k else f"{start}-{k}")
+            start = None
+    return ", ".join(parts)
+
+
+def run(ctx: StageContext) -> StageOutcome:
+    """Preprocess `ctx.source` and author this stage's layer into `ctx.stage`."""
+    import numpy as np
+
+    from pipeline.errors import BadInputError
+    from pipeline.images import write_rgb8
+    from pipeline.mask_video import MaskWriter, iter_masks
+    from schemas.body import Body
+    from stages.preprocess.config import PreprocessConfig
+    from stages.preprocess.core import MaskChannels, NoWalkerError, preprocess
+    from stages.preprocess.usd import author_preprocess_layer, full_raster_camera
+
+    cfg = ctx.config if isinstance(ctx.config, PreprocessConfig) else PreprocessConfig()
+    source = ctx.source
+    n, (w, h), fps = source.frame_count, source.size, source.fps
+    height_m = float(ctx.capture.walker_height_m)
+    (ctx.run_dir / "masks").mkdir(exist_ok=True)
+    (ctx.run_dir / "textures").mkdir(exist_ok=True)
+    channels = MaskChannels(
+        movers_writer=lambda: MaskWriter(ctx.run_dir / MOVERS_FILE, w, h, fps),
+        movers_reader=lambda: iter_masks(ctx.run_dir / MOVERS_FILE),
+        walker_writer=lambda: MaskWriter(ctx.run_dir / WALKER_FILE, w, h, fps),
+    )
+    bars = []
+
+    def progress(label: str):
+        bar = ctx.progress(f"preprocess: {label}")
+        bars.append(bar)
+        return bar.update
+
+    try:
+        result = preprocess(source.frames, n, (w, h), fps, height_m, cfg, channels, progress)
+    except NoWalkerError as exc:
+        raise BadInputError(f"{source.path}: frames {source.start}:{source.stop}: {exc}; "
+                            "walkcap needs one person walking across the view (try another --frames range)") from None
+    finally:
+        for bar in bars:
+            bar.close()
+
+    write_rgb8(ctx.run_dir / BACKGROUND_FILE, result.mosaic.image)
+    full = source.info
+    camera = full_raster_camera(result.fit.track, full.width, full.height, result.placement.reference_to_world)
+    track, motion = result.track, result.motion
+    fit_ok = ~result.poor & (result.fit.residual_px <= cfg.camera_fit.max_tolerance_px)
+    author_preprocess_layer(
+        ctx.stage,
+        camera=camera,
+        background_corners=result.background_corners_world,
+        root=result.placement.root,
+        heading_rad=result.placement.heading_rad,
+        direction=track.direction,
+        fully_visible=track.fully_visible,
+        body=Body(height_m),
+        fps=fps,
+        source_name=source.path.name,
+        source_digest=ctx.video_digest,
+        fit_quality=float(np.mean(fit_ok)),
+    )
+
+    warnings = []
+    if result.poor.any():
+        warnings.append(f"registration is poor (residual > {cfg.registration.poor_residual_px} px or few inliers) "
+                        f"in frames {_ranges(result.poor)}")
+    bad_fit = result.fit.residual_px > cfg.camera_fit.max_tolerance_px
+    if bad_fit.any():
+        warnings.append(f"the '{result.fit.model}' camera misses the registration by more than "
+                        f"{cfg.camera_fit.max_tolerance_px} px in frames {_ranges(bad_fit)}")
+    if (~track.present).any():
+        warnings.append(f"walker not detected in frames {_ranges(~track.present)} (its root is interpolated there)")
+    cut = track.present & ~track.fully_visible
+    if cut.any():
+        warnings.append(f"walker cut by the frame edge or partly hidden in frames {_ranges(cut)}")
+    warnings.extend(track.notes)
+
+    def rounded(values, digits=4):
+        return [None if not np.isfinite(v) else round(float(v), digits) for v in np.asarray(values, float)]
+
+    quality = {
+        "preprocess": float(np.mean(fit_ok)),
+        "registration_residual_px_median": float(np.nanmedian(motion.residual_px)),
+        "registration_residual_px_max": float(np.nanmax(motion.residual_px)),
+        "camera_residual_px_median": float(np.median(result.fit.residual_px)),
+        "camera_residual_px_max": float(np.max(result.fit.residual_px)),
+        "reference_focal_px": result.fit.reference_focal_px,
+        "plane_depth_m": result.plane_depth_m,
+        "walker_depth_m": result.placement.depth_m,
+        "walking_score": track.walking_score,
+        "walker_present_fraction": float(np.mean(track.present)),
+        "walker_fully_visible_fraction": float(np.mean(track.fully_visible)),
+        "other_movers": float(track.other_tracks),
+        "mosaic_covered_fraction": float(np.mean(result.mosaic.covered)),
+    }
+    per_frame = {
+        "registration_residual_px": rounded(motion.residual_px),
+        "inlier_fraction": rounded(motion.inlier_fraction, 3),
+        "camera_residual_px": rounded(result.fit.residual_px),
+        "registration_poor": [bool(v) for v in result.poor],
+        "walker_present": [bool(v) for v in track.present],
+        "walker_fully_visible": [bool(v) for v in track.fully_visible],
+        "pursuit_score": rounded(result.pursuit.score, 3),
+    }
+    notes = (f"camera model '{result.fit.model}', reference focal {result.fit.reference_focal_px:.1f} px "
+             f"({'estimated' if result.fit.focal_estimated else 'assumed'}); walking "
+             f"{'right' if track.direction > 0 else 'left'} at {result.placement.depth_m:.2f} m"
+             + (" (front-parallel)" if result.placement.front_parallel else ""))
+    return StageOutcome(files=(BACKGROUND_FILE, MOVERS_FILE, WALKER_FILE), quality=quality,
+                        per_frame=per_frame, warnings=tuple(warnings), notes=(notes,))
+
+
+SPEC = StageSpec("preprocess", STAGE_VERSION, run, "preprocess")
+
+__all__ = ["SPEC", "STAGE_VERSION", "run"]

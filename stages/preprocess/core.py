@@ -1,0 +1,266 @@
+"""The preprocess stage's passes over the shot, in order (paper §IV): a pure orchestration of the
+cores, with frames and masks coming in and going out through callables (no files, no USD).
+
+Passes (each streams the frames once; memory is bounded by the cores' own budgets, never by
+the number of frames):
+
+1. registration: frame k → frame 0 homographies (`registration.register_frames`), replaced by
+   the homographies of the physical camera fitted to them wherever it explains them
+   (`model_motion`);
+2. first mosaic: the robust temporal statistic of the registered frames, no masks yet (the
+   per-pixel median already rejects a walker that covers a pixel less than half the time);
+3. movers: each frame against the first mosaic warped into it, plus the registered previous
+   frame (`movers.mover_mask`); the masks stream out (`masks/movers.mkv`) and their blobs into
+   the mover tracker, which then chooses THE walker by walking-like motion;
+4. walker: the walker's mask of every frame (the mover regions of its track), streamed out
+   (`masks/walker.mkv`), and the head-and-torso similarity pursuit;
+5. final mosaic: the statistic again, every mover masked out (overlapped with pass 4);
+6. the camera: a physical camera fitted to the homographies (`camera_fit.fit_camera`), the
+   walker placed in 3-D (`placement.place_walker`), and the background plane put
+   `background_behind_walker_m` behind the walking plane (the fit is repeated once at that
+   depth: depth only scales camera translations).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.camera_model import CameraTrack
+from stages.preprocess.camera_fit import CameraFit, background_plane_corners, fit_camera
+from stages.preprocess.config import PreprocessConfig, RegistrationConfig
+from stages.preprocess.mosaic import build_mosaic, mosaic_in_frame
+from stages.preprocess.movers import blobs, mover_mask, previous_in_frame
+from stages.preprocess.placement import Placement, place_walker
+from stages.preprocess.pursuit import HeadTorsoPursuit
+from stages.preprocess.registration import poor_frames
+from stages.preprocess.registration import register_frames as _register_frames
+from stages.preprocess.types import CameraMotion, Mosaic, Pursuit, WalkerTrack
+from stages.preprocess.walker_select import MoverTracker, mark_partial_views, walker_mask
+
+Progress = Callable[[int, int], None]
+_WORKERS = 2
+
+
+class NoWalkerError(ValueError):
+    """No mover in the shot moves like a walker (or too few frames show it whole)."""
+
+
+@dataclass(frozen=True)
+class PreprocessResult:
+    """Everything the preprocess passes measured, on the processing raster.
+
+    Attributes:
+        motion: background homographies (frame k → frame 0) and their per-frame quality.
+        mosaic: the final background mosaic (movers excluded).
+        track: the chosen walker per frame (present, fully visible, box).
+        pursuit: head-and-torso similarity per frame.
+        fit: the physical camera fitted to `motion`, in the reference camera's frame.
+        placement: the walker's walking plane, root track and the reference → world transform.
+        plane_depth_m: depth of the background plane in front of the reference camera.
+        background_corners_world: (4, 3) world corners of the mosaic image on that plane.
+        poor: (T,) frames whose registration is not to be trusted.
+    """
+
+    motion: CameraMotion
+    mosaic: Mosaic
+    track: WalkerTrack
+    pursuit: Pursuit
+    fit: CameraFit
+    placement: Placement
+    plane_depth_m: float
+    background_corners_world: np.ndarray
+    poor: np.ndarray
+
+    @property
+    def camera_world(self) -> CameraTrack:
+        """The fitted camera on the processing raster, in world coordinates."""
+        t = self.fit.track
+        mats = np.einsum("ab,tbc->tac", self.placement.reference_to_world, t.cam_to_world)
+        return CameraTrack(t.width, t.height, mats, t.focal_px, t.cx, t.cy, t.h_aperture, t.clipping)
+
+
+def register(frames: Iterable[np.ndarray], frame_count: int, config: RegistrationConfig,
+             progress: Progress | None = None) -> CameraMotion:
+    """Pass 1 (see the module docstring)."""
+    return _register_frames(frames, config, progress, frame_count)
+
+
+def detect_movers(
+    frames: Iterable[np.ndarray],
+    motion: CameraMotion,
+    mosaic: Mosaic,
+    fps: float,
+    cfg: PreprocessConfig,
+    write_mask: Callable[[np.ndarray], None],
+    progress: Progress | None = None,
+) -> WalkerTrack:
+    """Pass 3: every frame's mover mask (handed to `write_mask`), and the walker chosen among them."""
+    tracker = MoverTracker(fps, cfg.walker)
+    n = motion.frame_count
+
+    def mask_of(k: int, frame: np.ndarray, previous: np.ndarray | None):
+        bg, valid = mosaic_in_frame(mosaic, motion, k, frame.shape[:2])
+        prev = pvalid = None
+        if previous is not None:
+            prev, pvalid = previous_in_frame(previous, np.linalg.inv(motion.to_reference[k]) @ motion.to_reference[k - 1])
+        mask = mover_mask(frame, bg, valid, prev, cfg.movers, previous_valid=pvalid)
+        return mask, blobs(mask, k)
+
+    # The masks are independent per frame (OpenCV and numpy release the GIL): two workers
+    # compute them ahead of the tracker, which takes them in order. At most `ahead` frames are
+    # in flight, so memory stays flat in the number of frames.
+    ahead = 2 * _WORKERS
+    pending: deque = deque()
+    previous = None
+
+    def take_one() -> None:
+        k, future = pending.popleft()
+        mask, found = future.result()
+        write_mask(mask)
+        tracker.update(k, found, motion.to_reference[k])
+        if progress is not None:
+            progress(k + 1, n)
+
+    with ThreadPoolExecutor(_WORKERS) as pool:
+        for k, frame in enumerate(frames):
+            pending.append((k, pool.submit(mask_of, k, frame, previous)))
+            previous = frame
+            if len(pending) >= ahead:
+                take_one()
+        while pending:
+            take_one()
+    return mark_partial_views(tracker.select(n), fps)
+
+
+def pursue_walker(
+    frames: Iterable[np.ndarray],
+    mover_masks: Iterable[np.ndarray],
+    track: WalkerTrack,
+    cfg: PreprocessConfig,
+    write_mask: Callable[[np.ndarray], None],
+    progress: Progress | None = None,
+) -> Pursuit:
+    """Pass 4: the walker's own mask of every frame (to `write_mask`) and the head+torso pursuit."""
+    pursuit = HeadTorsoPursuit(track, cfg.pursuit)
+    n = len(track.present)
+    for k, (frame, movers) in enumerate(zip(frames, mover_masks, strict=True)):
+        mine = walker_mask(movers, blobs(movers, k), track, k) if track.present[k] else np.zeros_like(movers)
+        write_mask(mine)
+        pursuit.update(k, frame, mine)
+        if progress is not None:
+            progress(k + 1, n)
+    return pursuit.result()
+
+
+def _torso_pixels(track: WalkerTrack, pursuit: Pursuit) -> np.ndarray:
+    """(T, 2) torso centre per frame: the pursuit's where it held, else the box's upper middle."""
+    torso = np.asarray(pursuit.translation, dtype=np.float64).copy()
+    box = track.bbox
+    fallback = np.stack([0.5 * (box[:, 0] + box[:, 2]), box[:, 1] + 0.326 * (box[:, 3] - box[:, 1])], axis=1)
+    bad = ~np.isfinite(torso).all(axis=1) & track.present
+    torso[bad] = fallback[bad]
+    torso[~track.present] = np.nan
+    return torso
+
+
+def place(
+    motion: CameraMotion,
+    mosaic: Mosaic,
+    track: WalkerTrack,
+    pursuit: Pursuit,
+    size: tuple[int, int],
+    height_m: float,
+    cfg: PreprocessConfig,
+) -> tuple[CameraFit, Placement, float, np.ndarray]:
+    """Pass 6: camera fit, walker placement, background plane (see the module docstring)."""
+    width, height = size
+    if track.fully_visible.sum() < 2:
+        raise NoWalkerError("the walker is fully in view in fewer than 2 frames: cannot place it in 3-D")
+    torso = _torso_pixels(track, pursuit)
+    depth = 10.0
+    fit = placement = None
+    for _ in range(2):
+        fit = fit_camera(motion, width, height, depth, cfg.camera_fit)
+        placement = place_walker(fit.track, track.bbox, track.present, track.fully_visible, torso,
+                                 track.direction, height_m, cfg.placement)
+        new_depth = placement.depth_m + cfg.background_behind_walker_m
+        if abs(new_depth - depth) < 1e-6 * depth:
+            break
+        depth = new_depth
+    if fit.plane_depth_m != depth:
+        fit = fit_camera(motion, width, height, depth, cfg.camera_fit)
+    corners_ref = background_plane_corners(fit.track, mosaic, depth)
+    to_world = placement.reference_to_world
+    corners_world = corners_ref @ to_world[:3, :3].T + to_world[:3, 3]
+    return fit, placement, depth, corners_world
+
+
+@dataclass(frozen=True)
+class MaskChannels:
+    """Where the mover and walker masks go and come back from (the stage's mask videos)."""
+
+    movers_writer: Callable[[], AbstractContextManager]
+    """() → context manager with `.write(mask)`: the mover masks, frame by frame."""
+    movers_reader: Callable[[], Iterator[np.ndarray]]
+    """() → the mover masks written, in order."""
+    walker_writer: Callable[[], AbstractContextManager]
+    """() → context manager with `.write(mask)`: the walker masks."""
+
+
+def preprocess(
+    frames: Callable[[], Iterator[np.ndarray]],
+    frame_count: int,
+    size: tuple[int, int],
+    fps: float,
+    height_m: float,
+    cfg: PreprocessConfig,
+    masks: MaskChannels,
+    progress: Callable[[str], Progress] | None = None,
+) -> PreprocessResult:
+    """All passes (module docstring). `frames()` yields the processing-raster uint8 frames anew
+    on every call; `progress(label)` gives a callback per pass. Raises NoWalkerError."""
+    bar = progress or (lambda label: None)
+    measured = register(frames(), frame_count, cfg.registration, bar("registration"))
+    motion = model_motion(measured, fit_camera(measured, size[0], size[1], 10.0, cfg.camera_fit), cfg)
+    first = build_mosaic(frames(), motion, cfg.mosaic, None, bar("mosaic"), frame_size=size)
+    with masks.movers_writer() as out:
+        track = detect_movers(frames(), motion, first, fps, cfg, out.write, bar("movers"))
+    if not track.present.any():
+        raise NoWalkerError("; ".join(track.notes) or "no walker found")
+
+    def walker_pass() -> Pursuit:
+        with masks.walker_writer() as out:
+            return pursue_walker(frames(), masks.movers_reader(), track, cfg, out.write, bar("pursuit"))
+
+    # The pursuit and the final mosaic read the same inputs and nothing of each other: overlap them.
+    with ThreadPoolExecutor(1) as pool:
+        pursuit_job = pool.submit(walker_pass)
+        mosaic = first
+        if cfg.exclude_movers_from_mosaic:
+            mosaic = build_mosaic(frames(), motion, cfg.mosaic, masks.movers_reader(), bar("mosaic, movers out"),
+                                  frame_size=size)
+        pursuit = pursuit_job.result()
+    fit, placement, depth, corners = place(measured, mosaic, track, pursuit, size, height_m, cfg)
+    return PreprocessResult(measured, mosaic, track, pursuit, fit, placement, depth, corners,
+                            poor_frames(measured, cfg.registration))
+
+
+def model_motion(measured: CameraMotion, fit: CameraFit, cfg: PreprocessConfig) -> CameraMotion:
+    """The registration replaced by the fitted camera's homographies where the camera explains
+    it (corner residual within `camera_fit.tolerance_px`): the passes then see exactly the
+    background the written stage renders, smoothed by the camera model, and a static shot is
+    exactly static (its warps become window copies)."""
+    if fit.model == "static":
+        model = np.tile(np.eye(3), (measured.frame_count, 1, 1))
+    else:
+        model = fit.homographies()
+    use = (fit.residual_px <= cfg.camera_fit.tolerance_px)[:, None, None]
+    to_ref = np.where(use, model, measured.to_reference)
+    to_ref[0] = np.eye(3)
+    return CameraMotion(to_ref, measured.residual_px, measured.inlier_fraction, measured.refined)
