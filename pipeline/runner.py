@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import shutil
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -183,19 +184,28 @@ def capture(
     if run_dir.is_dir() and any(run_dir.iterdir()) and not (run_dir / RUN_JSON).is_file() and not resume:
         if not (run_dir / prims.ROOT_LAYER).exists():
             raise UsageError(f"-o {run_dir}: directory exists and is not a walkcap run; choose a new one")
-    (run_dir / "layers").mkdir(parents=True, exist_ok=True)
-    for sub in (run_dir, run_dir / "layers", run_dir / prims.TEXTURES_DIR, run_dir / "masks", run_dir / "cache"):
-        sweep_leftovers(sub)
-    with FrameProgress("decode", enabled=progress_enabled) as bar:
-        source = FrameSource.open(video, run_dir / "cache", frames=frames, max_size=cfg.max_size, progress=bar.update)
+    # A run that fails in a directory it created leaves nothing behind; one that fails in an
+    # earlier run's directory leaves that run's files (each is replaced atomically or not at all).
+    fresh = not run_dir.exists() or not any(run_dir.iterdir())
     try:
-        return _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log)
-    finally:
-        source.close()
+        (run_dir / "layers").mkdir(parents=True, exist_ok=True)
+        for sub in (run_dir, run_dir / "layers", run_dir / prims.TEXTURES_DIR, run_dir / "masks", run_dir / "cache"):
+            sweep_leftovers(sub)
+        with FrameProgress("decode", enabled=progress_enabled) as bar:
+            source = FrameSource.open(video, run_dir / "cache", frames=frames, max_size=cfg.max_size,
+                                      progress=bar.update)
         try:
-            (run_dir / "cache").rmdir()
-        except OSError:
-            pass
+            return _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log)
+        finally:
+            source.close()
+            try:
+                (run_dir / "cache").rmdir()
+            except OSError:
+                pass
+    except BaseException:
+        if fresh:
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
 
 
 def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log) -> dict:
@@ -277,7 +287,9 @@ def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_ena
             log(f"{spec.name}: {n} frames in {seconds:.1f} s ({n / max(seconds, 1e-9):.1f} fps)")
         written.append(spec.name)
         upstream_digest = hashlib.sha256((upstream_digest + entry["outputs"][layer_rel]).encode()).hexdigest()
-        _write_root(run_dir, list(reversed(written)), fps, n)
+    # The root is rewritten only when every stage has run: a capture that fails half-way leaves
+    # the previous run's root (and so its composition) as it was.
+    _write_root(run_dir, list(reversed(written)), fps, n)
 
     complete = len(stages) >= 4
     findings = validate_stage(run_dir / prims.ROOT_LAYER, partial=not complete)

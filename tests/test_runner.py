@@ -115,3 +115,29 @@ def test_frame_range_and_refusing_foreign_directories(tmp_path, video):
         capture(video, foreign, DummyCapture(), [SPEC], MODEL_SPEC)
     with pytest.raises(UsageError, match="--frames"):
         capture(video, tmp_path / "r2", DummyCapture(), [SPEC], MODEL_SPEC, frames="5:99")
+
+
+def _failing(ctx):
+    from pipeline.errors import BadInputError
+
+    raise BadInputError("no walker here")
+
+
+FAILING = StageSpec("preprocess", 1, _failing, "preprocess")
+
+
+def test_a_failed_capture_leaves_nothing_new(tmp_path, video):
+    from pipeline.errors import BadInputError
+
+    fresh = tmp_path / "fresh"
+    with pytest.raises(BadInputError, match="no walker"):
+        capture(video, fresh, DummyCapture(), [FAILING], MODEL_SPEC)
+    assert not fresh.exists()  # a directory it created is removed
+
+    done = tmp_path / "done"
+    capture(video, done, DummyCapture(), [SPEC], MODEL_SPEC)
+    before = {p: p.read_bytes() for p in done.rglob("*") if p.is_file()}
+    with pytest.raises(BadInputError):
+        capture(video, done, DummyCapture(), [FAILING], MODEL_SPEC)
+    after = {p: p.read_bytes() for p in done.rglob("*") if p.is_file()}
+    assert after == before  # the earlier run is intact: root, layers, run.json, textures
