@@ -26,3 +26,14 @@ def bpy_python() -> str:
     if not path or not Path(path).exists():
         pytest.skip("blender tier: set WALKCAP_BPY_PYTHON to a Python with bpy==5.0.1 (see .ci/run)")
     return path
+
+
+@pytest.fixture(scope="session")
+def shot_root(tmp_path_factory) -> Path:
+    """Where the synthetic recognize/capture shots are made once per session (or kept across
+    sessions in $WALKCAP_TEST_SHOT_CACHE)."""
+    cache = os.environ.get("WALKCAP_TEST_SHOT_CACHE")
+    if cache:
+        Path(cache).mkdir(parents=True, exist_ok=True)
+        return Path(cache)
+    return tmp_path_factory.mktemp("recognize_shots")

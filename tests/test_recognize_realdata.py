@@ -1,6 +1,7 @@
 """Recognize on real video: the Sports2D demo (a woman walks right to left, static camera, 30 fps).
 
-Until the preprocess stage lands, the walker's placement comes from a crude box made here: the
+The walker's placement comes from a crude box made here, not from preprocess (so this test
+judges recognize alone; tests/test_capture_recognize.py runs the whole capture): the
 temporal median of the frames as background, the difference to it thresholded below the
 horizon line of the walk, the one large blob that moves steadily, and straight-line fits (a
 steady walk on flat ground in front of a static camera) of its torso column, head top and sole

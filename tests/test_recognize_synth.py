@@ -14,7 +14,6 @@ WALKCAP_TEST_SHOT_CACHE to a directory to keep them between sessions.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -41,15 +40,6 @@ pytestmark = pytest.mark.slow
 def case_name(case) -> str:
     motion, camera, direction, period, _ = case
     return f"{motion}_{camera}_{direction}_{int(period)}"
-
-
-@pytest.fixture(scope="session")
-def shot_root(tmp_path_factory) -> Path:
-    cache = os.environ.get("WALKCAP_TEST_SHOT_CACHE")
-    if cache:
-        Path(cache).mkdir(parents=True, exist_ok=True)
-        return Path(cache)
-    return tmp_path_factory.mktemp("recognize_shots")
 
 
 def make_shot(root: Path, case, mocap_dir: Path | None) -> Path:
