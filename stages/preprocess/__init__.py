@@ -19,6 +19,10 @@ STAGE_VERSION = 1
 BACKGROUND_FILE = "textures/background.png"
 MOVERS_FILE = "masks/movers.mkv"
 WALKER_FILE = "masks/walker.mkv"
+WEAK_WALKING_SCORE = 0.1
+"""Below this walking score (stages.preprocess.walker_select) the choice gets a warning: the
+synthetic and real walkers score 0.18-0.8, a 17-pixel blob on a crop that mostly misses the
+walker 0.03."""
 
 
 def _ranges(flags) -> str:
@@ -108,7 +112,10 @@ def run(ctx: StageContext) -> StageOutcome:
     cut = track.present & ~track.fully_visible
     if cut.any():
         warnings.append(f"walker cut by the frame edge or partly hidden in frames {_ranges(cut)}")
-    warnings.extend(track.notes)
+    if track.walking_score < WEAK_WALKING_SCORE:
+        warnings.append(f"the chosen mover walks only weakly (walking score {track.walking_score:.3f} < "
+                        f"{WEAK_WALKING_SCORE}): check that it is the walker (masks/walker.mkv)")
+    notes = (*track.notes,)
 
     def rounded(values, digits=4):
         return [None if not np.isfinite(v) else round(float(v), digits) for v in np.asarray(values, float)]
@@ -137,12 +144,13 @@ def run(ctx: StageContext) -> StageOutcome:
         "walker_fully_visible": [bool(v) for v in track.fully_visible],
         "pursuit_score": rounded(result.pursuit.score, 3),
     }
-    notes = (f"camera model '{result.fit.model}', reference focal {result.fit.reference_focal_px:.1f} px "
+    summary = (f"camera model '{result.fit.model}', reference focal {result.fit.reference_focal_px:.1f} px "
              f"({'estimated' if result.fit.focal_estimated else 'assumed'}); walking "
              f"{'right' if track.direction > 0 else 'left'} at {result.placement.depth_m:.2f} m"
              + (" (front-parallel)" if result.placement.front_parallel else ""))
+    notes = (summary, *notes)
     return StageOutcome(files=(BACKGROUND_FILE, MOVERS_FILE, WALKER_FILE), quality=quality,
-                        per_frame=per_frame, warnings=tuple(warnings), notes=(notes,))
+                        per_frame=per_frame, warnings=tuple(warnings), notes=notes)
 
 
 SPEC = StageSpec("preprocess", STAGE_VERSION, run, "preprocess")
