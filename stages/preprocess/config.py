@@ -1,8 +1,10 @@
-"""Configs of the preprocess stage's cores (paper §IV), one frozen dataclass per component.
+"""Configs of the preprocess stage's cores (paper §IV), one frozen dataclass per component,
+gathered in `PreprocessConfig` (the `[preprocess]` section of a capture's settings).
 
 Camera motion (`registration.py` → `RegistrationConfig`), the physical camera fitted to it
 (`camera_fit.py` → `CameraFitConfig`) and the background mosaic (`mosaic.py` →
-`MosaicConfig`). Pixel quantities are processing-raster pixels (the video downscaled so that its
+`MosaicConfig`) are here; movers, walker selection and pursuit are in `walker_config.py`, the
+3-D placement's in `placement.py`. Pixel quantities are processing-raster pixels (the video downscaled so that its
 long side is at most the stage's max size); the defaults are tuned for 240 to 720 lines.
 """
 

@@ -31,7 +31,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.camera_model import CameraTrack
 from stages.preprocess.camera_fit import CameraFit, background_plane_corners, fit_camera
 from stages.preprocess.config import PreprocessConfig, RegistrationConfig
 from stages.preprocess.mosaic import build_mosaic, mosaic_in_frame
@@ -76,13 +75,6 @@ class PreprocessResult:
     plane_depth_m: float
     background_corners_world: np.ndarray
     poor: np.ndarray
-
-    @property
-    def camera_world(self) -> CameraTrack:
-        """The fitted camera on the processing raster, in world coordinates."""
-        t = self.fit.track
-        mats = np.einsum("ab,tbc->tac", self.placement.reference_to_world, t.cam_to_world)
-        return CameraTrack(t.width, t.height, mats, t.focal_px, t.cx, t.cy, t.h_aperture, t.clipping)
 
 
 def register(frames: Iterable[np.ndarray], frame_count: int, config: RegistrationConfig,
@@ -158,11 +150,12 @@ def pursue_walker(
     return pursuit.result()
 
 
-def _torso_pixels(track: WalkerTrack, pursuit: Pursuit) -> np.ndarray:
-    """(T, 2) torso centre per frame: the pursuit's where it held, else the box's upper middle."""
+def _torso_pixels(track: WalkerTrack, pursuit: Pursuit, torso_centre: float) -> np.ndarray:
+    """(T, 2) torso centre per frame: the pursuit's where it held, else the box's point at
+    `torso_centre` of its height from the top (the pursuit template's own reference point)."""
     torso = np.asarray(pursuit.translation, dtype=np.float64).copy()
     box = track.bbox
-    fallback = np.stack([0.5 * (box[:, 0] + box[:, 2]), box[:, 1] + 0.326 * (box[:, 3] - box[:, 1])], axis=1)
+    fallback = np.stack([0.5 * (box[:, 0] + box[:, 2]), box[:, 1] + torso_centre * (box[:, 3] - box[:, 1])], axis=1)
     bad = ~np.isfinite(torso).all(axis=1) & track.present
     torso[bad] = fallback[bad]
     torso[~track.present] = np.nan
@@ -182,7 +175,7 @@ def place(
     width, height = size
     if track.fully_visible.sum() < 2:
         raise NoWalkerError("the walker is fully in view in fewer than 2 frames: cannot place it in 3-D")
-    torso = _torso_pixels(track, pursuit)
+    torso = _torso_pixels(track, pursuit, cfg.pursuit.torso_centre)
     depth = 10.0
     fit = placement = None
     for _ in range(2):
