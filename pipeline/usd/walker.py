@@ -106,6 +106,9 @@ def walker_points_world(body: Body, motion: Motion) -> np.ndarray:
     return np.concatenate(out, axis=1)
 
 
+_EXTENT_CHUNK = 64
+
+
 def author_walker_animation(stage: Usd.Stage, motion: Motion, body: Body, start_frame: int = 0) -> UsdSkel.Animation:
     """Define the SkelAnimation (T, R and S at every frame), bind it, and author the SkelRoot extent."""
     anim = UsdSkel.Animation.Define(stage, prims.ANIMATION)
@@ -123,11 +126,16 @@ def author_walker_animation(stage: Usd.Stage, motion: Motion, body: Body, start_
         sc_attr.Set(ones, t)
     skel_prim = stage.OverridePrim(prims.SKELETON)
     UsdSkel.BindingAPI.Apply(skel_prim).CreateAnimationSourceRel().SetTargets([Sdf.Path(prims.ANIMATION)])
-    pts = walker_points_world(body, motion)
     extent = UsdGeom.Boundable(stage.OverridePrim(prims.WALKER)).CreateExtentAttr()
-    lo, hi = pts.min(axis=1), pts.max(axis=1)
-    for k in range(motion.frame_count):
-        extent.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo[k])), Gf.Vec3f(*map(float, hi[k]))]), Usd.TimeCode(start_frame + k))
+    # Every part's vertices at every frame would be ~130 kB a frame: take them a chunk of frames
+    # at a time, so authoring memory does not grow with the shot's length.
+    for a in range(0, motion.frame_count, _EXTENT_CHUNK):
+        b = min(a + _EXTENT_CHUNK, motion.frame_count)
+        pts = walker_points_world(body, Motion(motion.fps, motion.rotations[a:b], motion.translations[a:b]))
+        lo, hi = pts.min(axis=1), pts.max(axis=1)
+        for k in range(a, b):
+            extent.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo[k - a])), Gf.Vec3f(*map(float, hi[k - a]))]),
+                       Usd.TimeCode(start_frame + k))
     return anim
 
 
