@@ -227,17 +227,21 @@ def preprocess(
     if not track.present.any():
         raise NoWalkerError("; ".join(track.notes) or "no walker found")
 
+    overlap = cfg.exclude_movers_from_mosaic
+    # One progress line at a time: while the final mosaic runs alongside, it reports for both.
+    pursuit_bar = None if overlap else bar("pursuit")
+
     def walker_pass() -> Pursuit:
         with masks.walker_writer() as out:
-            return pursue_walker(frames(), masks.movers_reader(), track, cfg, out.write, bar("pursuit"))
+            return pursue_walker(frames(), masks.movers_reader(), track, cfg, out.write, pursuit_bar)
 
     # The pursuit and the final mosaic read the same inputs and nothing of each other: overlap them.
     with ThreadPoolExecutor(1) as pool:
         pursuit_job = pool.submit(walker_pass)
         mosaic = first
-        if cfg.exclude_movers_from_mosaic:
-            mosaic = build_mosaic(frames(), motion, cfg.mosaic, masks.movers_reader(), bar("mosaic, movers out"),
-                                  frame_size=size)
+        if overlap:
+            mosaic = build_mosaic(frames(), motion, cfg.mosaic, masks.movers_reader(),
+                                  bar("pursuit and mosaic, movers out"), frame_size=size)
         pursuit = pursuit_job.result()
     fit, placement, depth, corners = place(measured, mosaic, track, pursuit, size, height_m, cfg)
     return PreprocessResult(measured, mosaic, track, pursuit, fit, placement, depth, corners,
