@@ -97,6 +97,9 @@ class Track:
 
     id: int
     observations: list[Observation] = field(default_factory=list)
+    _memo: dict = field(default_factory=dict, repr=False, compare=False)
+    """Summaries of the recent observations, valid while the last one is the same object: the
+    tracker asks for them several times per candidate per frame."""
 
     @property
     def last(self) -> Observation:
@@ -106,29 +109,50 @@ class Track:
     def frames(self) -> np.ndarray:
         return np.array([o.frame for o in self.observations], dtype=np.int64)
 
+    def _memoised(self, key: tuple, compute):
+        stamp = (len(self.observations), id(self.observations[-1]) if self.observations else None)
+        if self._memo.get("stamp") != stamp:
+            self._memo = {"stamp": stamp}
+        if key not in self._memo:
+            self._memo[key] = compute()
+        return self._memo[key]
+
     def typical(self, attr: str, count: int = 10) -> float:
-        values = [getattr(o, attr) for o in self.observations[-count:] if not o.shared]
-        if not values:
-            values = [getattr(o, attr) for o in self.observations[-count:]]
-        return float(np.median(values))
+        def compute() -> float:
+            values = [getattr(o, attr) for o in self.observations[-count:] if not o.shared]
+            if not values:
+                values = [getattr(o, attr) for o in self.observations[-count:]]
+            return float(np.median(values))
+
+        return self._memoised(("typical", attr, count), compute)
 
     def tall_height(self, count: int = 30) -> float:
         """A high quantile of the recent reference heights: the track's whole height even when
         a low-contrast part of it was missing from most observations."""
-        values = [o.ref_height for o in self.observations[-count:] if not o.shared] or [self.last.ref_height]
-        return float(np.percentile(values, 90))
+        def compute() -> float:
+            values = [o.ref_height for o in self.observations[-count:] if not o.shared] or [self.last.ref_height]
+            return float(np.percentile(values, 90))
+
+        return self._memoised(("tall", count), compute)
 
     def predict_ref(self, frame: int, window: int) -> np.ndarray:
         """Reference-frame centroid predicted at `frame` (constant velocity over `window` obs)."""
+        slope, last_frame, last_ref = self._memoised(("velocity", window), lambda: self._velocity(window))
+        if slope is None:
+            return last_ref.copy()
+        return last_ref + slope * (frame - last_frame)
+
+    def _velocity(self, window: int) -> tuple[np.ndarray | None, float, np.ndarray]:
+        """(slope per frame or None, the fit's last frame, its position there) over `window` obs."""
         obs = [o for o in self.observations[-window:] if not o.shared] or self.observations[-window:]
         if len(obs) < 2:
-            return obs[-1].ref_centroid.copy()
+            return None, float(obs[-1].frame), obs[-1].ref_centroid.copy()
         t = np.array([o.frame for o in obs], dtype=np.float64)
         p = np.stack([o.ref_centroid for o in obs])
         if t[-1] - t[0] < 1:
-            return p[-1].copy()
+            return None, float(t[-1]), p[-1].copy()
         a = np.polyfit(t - t[-1], p, 1)  # (2, 2): slope row, intercept row
-        return a[1] + a[0] * (frame - t[-1])
+        return a[0], float(t[-1]), a[1]
 
 
 def _bbox_points(bbox: Sequence[float]) -> np.ndarray:
