@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from stages.preprocess.config import PreprocessConfig
 from stages.recognize.config import RecognizeConfig
+from stages.track.config import TrackConfig
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,7 @@ class CaptureConfig:
     this sets it (the walker's depth, the body model's size)."""
     preprocess: PreprocessConfig = PreprocessConfig()
     recognize: RecognizeConfig = RecognizeConfig()
+    track: TrackConfig = TrackConfig()
 
     def __post_init__(self) -> None:
         if self.max_size < 0 or 0 < self.max_size < 64:
@@ -44,5 +46,6 @@ def capture_stages():
     """The capture stages that exist, weakest layer first."""
     from stages.preprocess import SPEC as PREPROCESS
     from stages.recognize import SPEC as RECOGNIZE
+    from stages.track import SPEC as TRACK
 
-    return [PREPROCESS, RECOGNIZE]
+    return [PREPROCESS, RECOGNIZE, TRACK]

@@ -1,0 +1,95 @@
+"""The track stage (Cheng & Moura §VI): the walker's own posture, chain by chain.
+
+Starts from the layer below (recognize's Θ_fit on the preprocess root track) and refines the
+torso centre and all 12 in-plane joint angles frame by frame: per limb chain (head+torso, front
+arm, front leg, back arm, back leg) a Gauss-Newton step on brightness constancy with the
+planar-manipulator Jacobian (eqs. 13–27), coarse to fine, with robust weights, joint limits,
+the posture prior, and a silhouette term against the walker mask (brightness alone drifts).
+Anchors are refined by AR(1) prediction and SSD search (eq. 10). Writes `layers/track.usda`
+(the refined SkelAnimation, anchors, fit:track, per-frame residuals).
+
+Modules: `config` (TrackConfig), `parts` (sample points, part shapes), `manipulator` (planar FK,
+Jacobian eq. 14, chain-plane homographies eq. 16), `images` (blur levels, signed distance,
+bilinear sampling), `solver` (robust GN step, limits), `anchors` (eq. 10), `core` (the pure
+pipeline), `usd` (the stage's USD edge).
+"""
+
+from __future__ import annotations
+
+from pipeline.runner import StageContext, StageOutcome, StageSpec
+
+STAGE_VERSION = 1
+MASK_FILE = "masks/walker.mkv"
+
+
+def _checked_masks(path, size: tuple[int, int]):
+    """Masks from the preprocess mask video, checked against the processing raster (w, h)."""
+    from pipeline.errors import BadInputError
+    from pipeline.mask_video import iter_masks
+
+    w, h = size
+    for mask in iter_masks(path):
+        if mask.shape != (h, w):
+            raise BadInputError(f"{path}: masks are {mask.shape[1]}x{mask.shape[0]}, the processing raster is "
+                                f"{w}x{h}; rerun preprocess (walkcap capture without --resume)")
+        yield mask
+
+
+def run(ctx: StageContext) -> StageOutcome:
+    """Track the walker in `ctx.source` and author this stage's layer into `ctx.stage`."""
+    import numpy as np
+
+    from pipeline.errors import BadInputError
+    from stages.track.config import TrackConfig
+    from stages.track.core import track
+    from stages.track.usd import author_track_layer, read_inputs, track_quality
+
+    cfg = ctx.config if isinstance(ctx.config, TrackConfig) else TrackConfig()
+    source = ctx.source
+    n = source.frame_count
+    warnings: list[str] = []
+    inputs = read_inputs(ctx.stage, range(n), source.scale_xy, source.size)
+    mask_path = ctx.run_dir / MASK_FILE
+    masks = None
+    if mask_path.is_file():
+        masks = _checked_masks(mask_path, source.size)
+    else:
+        warnings.append(f"no walker masks at {MASK_FILE}: tracking on brightness alone (it drifts)")
+    bar = ctx.progress("track")
+    try:
+        result = track(source.frames(), masks, inputs.core, cfg, progress=bar.update)
+    except ValueError as exc:
+        raise BadInputError(f"track: {exc}") from None
+    finally:
+        bar.close()
+    author_track_layer(ctx.stage, inputs, result)
+    warnings.extend(result.notes)
+    t = result.tracked
+    iou = result.iou[t]
+    iou0 = result.iou_initial[t]
+    quality = {
+        "track": track_quality(result),
+        "tracked_fraction": float(t.mean()) if n else 0.0,
+        "iou_median": float(np.nanmedian(iou)) if t.any() else 0.0,
+        "iou_before_median": float(np.nanmedian(iou0)) if t.any() else 0.0,
+        "residual_px_median": float(np.nanmedian(result.residual_px[t])) if t.any() else 0.0,
+        "anchors": float(len(result.anchors)),
+        "complement_anchors": float(len(result.complement_anchors)),
+    }
+
+    def col(a):
+        return [None if not np.isfinite(v) else round(float(v), 4) for v in a]
+
+    per_frame = {
+        "tracked": [bool(v) for v in t],
+        "residual_px": col(result.residual_px),
+        "iou": col(result.iou),
+        "iou_before": col(result.iou_initial),
+        "brightness_rms": col(result.brightness_rms),
+    }
+    return StageOutcome(quality=quality, per_frame=per_frame, warnings=tuple(warnings))
+
+
+SPEC = StageSpec("track", STAGE_VERSION, run, "track")
+
+__all__ = ["SPEC", "STAGE_VERSION", "run"]
