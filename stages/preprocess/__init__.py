@@ -13,6 +13,10 @@ passes, in order), `usd` (the stage's USD edge).
 
 from __future__ import annotations
 
+import os
+import shutil
+from pathlib import Path
+
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
 STAGE_VERSION = 1
@@ -56,12 +60,16 @@ def run(ctx: StageContext) -> StageOutcome:
     source = ctx.source
     n, (w, h), fps = source.frame_count, source.size, source.fps
     height_m = float(ctx.capture.walker_height_m)
-    (ctx.run_dir / "masks").mkdir(exist_ok=True)
     (ctx.run_dir / "textures").mkdir(exist_ok=True)
+    # The masks are written aside and moved into place only when the stage succeeds, so a
+    # failed rerun leaves the previous run's masks with the previous run's layers.
+    pending = ctx.run_dir / "masks" / ".pending"
+    shutil.rmtree(pending, ignore_errors=True)
+    pending.mkdir(parents=True)
     channels = MaskChannels(
-        movers_writer=lambda: MaskWriter(ctx.run_dir / MOVERS_FILE, w, h, fps),
-        movers_reader=lambda: iter_masks(ctx.run_dir / MOVERS_FILE),
-        walker_writer=lambda: MaskWriter(ctx.run_dir / WALKER_FILE, w, h, fps),
+        movers_writer=lambda: MaskWriter(pending / Path(MOVERS_FILE).name, w, h, fps),
+        movers_reader=lambda: iter_masks(pending / Path(MOVERS_FILE).name),
+        walker_writer=lambda: MaskWriter(pending / Path(WALKER_FILE).name, w, h, fps),
     )
     bars = []
 
@@ -73,11 +81,18 @@ def run(ctx: StageContext) -> StageOutcome:
     try:
         result = preprocess(source.frames, n, (w, h), fps, height_m, cfg, channels, progress)
     except NoWalkerError as exc:
+        shutil.rmtree(pending, ignore_errors=True)
         raise BadInputError(f"{source.path}: frames {source.start}:{source.stop}: {exc}; "
                             "walkcap needs one person walking across the view (try another --frames range)") from None
+    except BaseException:
+        shutil.rmtree(pending, ignore_errors=True)
+        raise
     finally:
         for bar in bars:
             bar.close()
+    for rel in (MOVERS_FILE, WALKER_FILE):
+        os.replace(pending / Path(rel).name, ctx.run_dir / rel)
+    pending.rmdir()
 
     write_rgb8(ctx.run_dir / BACKGROUND_FILE, result.mosaic.image)
     full = source.info
