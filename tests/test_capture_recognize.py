@@ -78,3 +78,20 @@ def test_real_clip_period_and_silhouette(shared_data, tmp_path):
     # Issue 4 asks for a median of 0.6 after recognition alone; the prior's poses reach 0.53 on
     # this clip (limb placement, not the mask's edge: see the issue note). Guard what we have.
     assert np.median(ious) >= 0.5
+
+
+def test_capture_is_byte_identical_across_runs(shot_root, tmp_path):
+    """Two captures of the same video write the same bytes (layers, textures, masks, plot)."""
+    from pipeline.capture_config import CaptureConfig, capture_stages
+    from pipeline.model_layer import MODEL_SPEC
+    from pipeline.runner import capture as run_capture
+
+    shot = make_shot(shot_root, CASES[0], None)
+    outs = [tmp_path / "a", tmp_path / "b"]
+    for out in outs:
+        run_capture(shot / "video.mp4", out, CaptureConfig(), capture_stages(), MODEL_SPEC, frames="0:60")
+    files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file() and p.name != "run.json")
+    assert len(files) >= 8
+    assert sorted(p.relative_to(outs[1]) for p in outs[1].rglob("*") if p.is_file() and p.name != "run.json") == files
+    for rel in files:
+        assert (outs[0] / rel).read_bytes() == (outs[1] / rel).read_bytes(), rel

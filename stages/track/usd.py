@@ -155,8 +155,10 @@ def author_track_layer(stage: Usd.Stage, inputs: TrackStageInputs, result: Track
     walker = stage.OverridePrim(prims.WALKER)
     for name, values in (("walkcap:track:residualPx", result.residual_px), ("walkcap:track:iou", result.iou)):
         attr = walker.CreateAttribute(name, Sdf.ValueTypeNames.Double, custom=True)
+        # Rounded: the solve's last bits vary from run to run (~1e-14, summation order), and a
+        # rerun must give a byte-identical layer.
         for k in np.flatnonzero(result.tracked & np.isfinite(values)):
-            attr.Set(float(values[k]), Usd.TimeCode(start_frame + int(k)))
+            attr.Set(round(float(values[k]), 6), Usd.TimeCode(start_frame + int(k)))
 
 
 __all__ = ["TrackStageInputs", "author_track_layer", "planar_angles", "read_inputs", "root_heading", "track_quality",
