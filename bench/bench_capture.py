@@ -88,6 +88,11 @@ def main() -> int:
         result["speed"] = {"clip": CLIP.name, "frames": 230, "processing_size": [640, 360], "per_stage": speed}
         for k, v in speed.items():
             print(f"{k} at 640x360, 230 frames: median {v['fps_median']:.1f} fps, best {v['fps_best']:.1f} fps")
+        if "preprocess" in runs[0]:
+            names = [q for q in runs[0]["preprocess"]["quality"] if q.startswith("seconds_")]
+            passes = {q[len("seconds_"):]: statistics.median(r["preprocess"]["quality"][q] for r in runs) for q in names}
+            result["speed"]["preprocess_passes_s"] = passes
+            print("preprocess passes (median s): " + ", ".join(f"{k} {v:.2f}" for k, v in passes.items()))
         if not args.skip_scale:
             result["scale"] = {}
             for frames in (600, 1800):

@@ -65,6 +65,17 @@ class MaskWriter:
         self._atomic.__exit__(exc_type, exc, tb)  # renames into place, or discards on error
 
 
+def iter_stage_masks(path: str | os.PathLike, size: tuple[int, int]) -> Iterator[np.ndarray]:
+    """`iter_masks`, each mask checked against the processing raster `size` (w, h): a stage
+    reading preprocess's masks over a run made at another --max-size fails with one line."""
+    w, h = size
+    for mask in iter_masks(path):
+        if mask.shape != (h, w):
+            raise BadInputError(f"{path}: masks are {mask.shape[1]}x{mask.shape[0]}, the processing raster is "
+                                f"{w}x{h}; rerun preprocess (walkcap capture without --resume)")
+        yield mask
+
+
 def iter_masks(path: str | os.PathLike) -> Iterator[np.ndarray]:
     """Read masks back, bool (H, W) per frame, streaming."""
     path = Path(path)

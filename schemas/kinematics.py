@@ -177,6 +177,25 @@ def rest_pose(body: Body) -> tuple[np.ndarray, np.ndarray]:
 # ---------------------------------------------------------------------------- planar model
 
 
+def root_heading(rotations: np.ndarray) -> np.ndarray:
+    """(...) heading (radians about +Y; 0 faces +X) of root rotations (..., 4): the yaw of the
+    rotated local +X axis (the walker's forward), whatever tilt the rotation also holds. The
+    inverse of the heading `sagittal_to_local_rotations` puts on the root."""
+    fwd = quat_to_matrix(rotations)[..., :, 0]
+    return np.arctan2(-fwd[..., 2], fwd[..., 0])
+
+
+def part_lateral_offsets(body: Body) -> np.ndarray:
+    """(12,) metres along the walker's right (+Z): the sagittal plane each part moves in (left
+    parts < 0), from the rest offsets down the chain."""
+    z = np.zeros(12)
+    offsets = body.rest_offsets
+    for j, parent in enumerate(PARENTS):
+        z[j] = offsets[j, 2] + (z[parent] if parent >= 0 else 0.0)
+    z[0] = 0.0  # the root's offset is its skeleton-space position, not a lateral offset
+    return z
+
+
 def sagittal_to_local_rotations(theta: np.ndarray, heading: np.ndarray | float = 0.0) -> np.ndarray:
     """Joint-local rotations of the front-parallel model.
 

@@ -156,6 +156,24 @@ def read_motion(stage: Usd.Stage, frames: range, fps: float | None = None) -> Mo
     return Motion(fps or float(stage.GetTimeCodesPerSecond()), np.asarray(rots, dtype=np.float64), np.stack(trs))
 
 
+def root_track_world(stage: Usd.Stage, frames: range, motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The root joint of `motion` (read from `stage` at `frames`) in world space.
+
+    Returns (skeleton_to_world (T, 4, 4), root position (T, 3), forward (T, 3): the root's local
+    +X, the walker's facing direction).
+    """
+    prim = stage.GetPrimAtPath(prims.SKELETON)
+    cache = UsdGeom.XformCache()
+    mats = []
+    for k in frames:
+        cache.SetTime(Usd.TimeCode(k))
+        mats.append(np.array(cache.GetLocalToWorldTransform(prim)).T)
+    to_world = np.stack(mats)
+    root = np.einsum("tab,tb->ta", to_world[:, :3, :3], motion.translations[:, 0]) + to_world[:, :3, 3]
+    forward = np.einsum("tab,tb->ta", to_world[:, :3, :3], quat_to_matrix(motion.rotations[:, 0])[:, :, 0])
+    return to_world, root, forward
+
+
 def joint_world_positions(stage: Usd.Stage, frames: range) -> np.ndarray:
     """(T, 12, 3) world joint positions at `frames`, evaluated by UsdSkel (not by our FK)."""
     root = UsdSkel.Root(stage.GetPrimAtPath(prims.WALKER))

@@ -99,6 +99,7 @@ def run(ctx: StageContext) -> StageOutcome:
     camera = full_raster_camera(result.fit.track, full.width, full.height, result.placement.reference_to_world)
     track, motion = result.track, result.motion
     fit_ok = ~result.poor & (result.fit.residual_px <= cfg.camera_fit.max_tolerance_px)
+    fit_quality = float(np.mean(fit_ok))
     author_preprocess_layer(
         ctx.stage,
         camera=camera,
@@ -111,8 +112,9 @@ def run(ctx: StageContext) -> StageOutcome:
         fps=fps,
         source_name=source.path.name,
         source_digest=ctx.video_digest,
-        fit_quality=float(np.mean(fit_ok)),
+        fit_quality=fit_quality,
     )
+    passes = {f"seconds_{name.replace(' ', '_')}": s for name, s in result.seconds.items()}
 
     warnings = []
     if result.poor.any():
@@ -130,13 +132,12 @@ def run(ctx: StageContext) -> StageOutcome:
     if track.walking_score < WEAK_WALKING_SCORE:
         warnings.append(f"the chosen mover walks only weakly (walking score {track.walking_score:.3f} < "
                         f"{WEAK_WALKING_SCORE}): check that it is the walker (masks/walker.mkv)")
-    notes = (*track.notes,)
 
     def rounded(values, digits=4):
         return [None if not np.isfinite(v) else round(float(v), digits) for v in np.asarray(values, float)]
 
     quality = {
-        "preprocess": float(np.mean(fit_ok)),
+        "preprocess": fit_quality,
         "registration_residual_px_median": float(np.nanmedian(motion.residual_px)),
         "registration_residual_px_max": float(np.nanmax(motion.residual_px)),
         "camera_residual_px_median": float(np.median(result.fit.residual_px)),
@@ -149,6 +150,7 @@ def run(ctx: StageContext) -> StageOutcome:
         "walker_fully_visible_fraction": float(np.mean(track.fully_visible)),
         "other_movers": float(track.other_tracks),
         "mosaic_covered_fraction": float(np.mean(result.mosaic.covered)),
+        **passes,
     }
     per_frame = {
         "registration_residual_px": rounded(motion.residual_px),
@@ -163,9 +165,8 @@ def run(ctx: StageContext) -> StageOutcome:
              f"({'estimated' if result.fit.focal_estimated else 'assumed'}); walking "
              f"{'right' if track.direction > 0 else 'left'} at {result.placement.depth_m:.2f} m"
              + (" (front-parallel)" if result.placement.front_parallel else ""))
-    notes = (summary, *notes)
     return StageOutcome(files=(BACKGROUND_FILE, MOVERS_FILE, WALKER_FILE), quality=quality,
-                        per_frame=per_frame, warnings=tuple(warnings), notes=notes)
+                        per_frame=per_frame, warnings=tuple(warnings), notes=(summary, *track.notes))
 
 
 SPEC = StageSpec("preprocess", STAGE_VERSION, run, "preprocess")

@@ -27,23 +27,27 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import time
 
 import numpy as np
 
 from stages.preprocess.camera_fit import CameraFit, background_plane_corners, fit_camera
-from stages.preprocess.config import PreprocessConfig, RegistrationConfig
+from stages.preprocess.config import PreprocessConfig
 from stages.preprocess.mosaic import build_mosaic, mosaic_in_frame
 from stages.preprocess.movers import blobs, mover_mask, previous_in_frame
 from stages.preprocess.placement import Placement, place_walker
 from stages.preprocess.pursuit import HeadTorsoPursuit
-from stages.preprocess.registration import poor_frames
-from stages.preprocess.registration import register_frames as _register_frames
+from stages.preprocess.registration import poor_frames, register_frames
 from stages.preprocess.types import CameraMotion, Mosaic, Pursuit, WalkerTrack
 from stages.preprocess.walker_select import MoverTracker, mark_partial_views, walker_mask
 
 Progress = Callable[[int, int], None]
 _WORKERS = 2
+PROVISIONAL_DEPTH_M = 10.0
+"""Background depth of the first camera fit: its homographies (all the passes use) do not depend
+on it; only camera translations scale with it, which the placement then fixes."""
 
 
 class NoWalkerError(ValueError):
@@ -64,6 +68,7 @@ class PreprocessResult:
         plane_depth_m: depth of the background plane in front of the reference camera.
         background_corners_world: (4, 3) world corners of the mosaic image on that plane.
         poor: (T,) frames whose registration is not to be trusted.
+        seconds: wall time of each pass (run.json), by pass name.
     """
 
     motion: CameraMotion
@@ -75,12 +80,7 @@ class PreprocessResult:
     plane_depth_m: float
     background_corners_world: np.ndarray
     poor: np.ndarray
-
-
-def register(frames: Iterable[np.ndarray], frame_count: int, config: RegistrationConfig,
-             progress: Progress | None = None) -> CameraMotion:
-    """Pass 1 (see the module docstring)."""
-    return _register_frames(frames, config, progress, frame_count)
+    seconds: dict = field(default_factory=dict)
 
 
 def detect_movers(
@@ -164,6 +164,7 @@ def _torso_pixels(track: WalkerTrack, pursuit: Pursuit, torso_centre: float) -> 
 
 def place(
     motion: CameraMotion,
+    provisional: CameraFit,
     mosaic: Mosaic,
     track: WalkerTrack,
     pursuit: Pursuit,
@@ -171,15 +172,16 @@ def place(
     height_m: float,
     cfg: PreprocessConfig,
 ) -> tuple[CameraFit, Placement, float, np.ndarray]:
-    """Pass 6: camera fit, walker placement, background plane (see the module docstring)."""
+    """Pass 6: camera fit, walker placement, background plane (see the module docstring).
+    `provisional` is `motion`'s camera fitted at `PROVISIONAL_DEPTH_M`."""
     width, height = size
     if track.fully_visible.sum() < 2:
         raise NoWalkerError("the walker is fully in view in fewer than 2 frames: cannot place it in 3-D")
     torso = _torso_pixels(track, pursuit, cfg.pursuit.torso_centre)
-    depth = 10.0
+    depth = PROVISIONAL_DEPTH_M
     fit = placement = None
     for _ in range(2):
-        fit = fit_camera(motion, width, height, depth, cfg.camera_fit)
+        fit = provisional if depth == PROVISIONAL_DEPTH_M else fit_camera(motion, width, height, depth, cfg.camera_fit)
         placement = place_walker(fit.track, track.bbox, track.present, track.fully_visible, torso,
                                  track.direction, height_m, cfg.placement)
         new_depth = placement.depth_m + cfg.background_behind_walker_m
@@ -219,11 +221,24 @@ def preprocess(
     """All passes (module docstring). `frames()` yields the processing-raster uint8 frames anew
     on every call; `progress(label)` gives a callback per pass. Raises NoWalkerError."""
     bar = progress or (lambda label: None)
-    measured = register(frames(), frame_count, cfg.registration, bar("registration"))
-    motion = model_motion(measured, fit_camera(measured, size[0], size[1], 10.0, cfg.camera_fit), cfg)
+    seconds: dict[str, float] = {}
+    clock = time.monotonic()
+
+    def lap(name: str) -> None:
+        nonlocal clock
+        now = time.monotonic()
+        seconds[name] = round(now - clock, 3)
+        clock = now
+
+    measured = register_frames(frames(), cfg.registration, bar("registration"), frame_count)
+    provisional = fit_camera(measured, size[0], size[1], PROVISIONAL_DEPTH_M, cfg.camera_fit)
+    motion = model_motion(measured, provisional, cfg)
+    lap("registration")
     first = build_mosaic(frames(), motion, cfg.mosaic, None, bar("mosaic"), frame_size=size)
+    lap("mosaic")
     with masks.movers_writer() as out:
         track = detect_movers(frames(), motion, first, fps, cfg, out.write, bar("movers"))
+    lap("movers")
     if not track.present.any():
         raise NoWalkerError("; ".join(track.notes) or "no walker found")
 
@@ -243,9 +258,11 @@ def preprocess(
             mosaic = build_mosaic(frames(), motion, cfg.mosaic, masks.movers_reader(),
                                   bar("pursuit and mosaic, movers out"), frame_size=size)
         pursuit = pursuit_job.result()
-    fit, placement, depth, corners = place(measured, mosaic, track, pursuit, size, height_m, cfg)
+    lap("pursuit and final mosaic")
+    fit, placement, depth, corners = place(measured, provisional, mosaic, track, pursuit, size, height_m, cfg)
+    lap("camera and placement")
     return PreprocessResult(measured, mosaic, track, pursuit, fit, placement, depth, corners,
-                            poor_frames(measured, cfg.registration))
+                            poor_frames(measured, cfg.registration), seconds)
 
 
 def model_motion(measured: CameraMotion, fit: CameraFit, cfg: PreprocessConfig) -> CameraMotion:

@@ -21,22 +21,10 @@ PLOT_FILE = "report/recognize_similarity.png"
 MASK_FILE = "masks/walker.mkv"
 
 
-def _checked_masks(path, size: tuple[int, int]):
-    """Masks from the preprocess mask video, checked against the processing raster (w, h)."""
-    from pipeline.errors import BadInputError
-    from pipeline.mask_video import iter_masks
-
-    w, h = size
-    for mask in iter_masks(path):
-        if mask.shape != (h, w):
-            raise BadInputError(f"{path}: masks are {mask.shape[1]}x{mask.shape[0]}, the processing raster is "
-                                f"{w}x{h}; rerun preprocess (walkcap capture without --resume)")
-        yield mask
-
-
 def run(ctx: StageContext) -> StageOutcome:
     """Recognize the walker's gait in `ctx.source` and author this stage's layer into `ctx.stage`."""
     from pipeline.errors import BadInputError
+    from pipeline.mask_video import iter_stage_masks
     from schemas.gait import load_gait_prior
     from stages.recognize.config import RecognizeConfig
     from stages.recognize.core import recognize
@@ -56,7 +44,7 @@ def run(ctx: StageContext) -> StageOutcome:
     masks = None
     if cfg.use_masks:
         if mask_path.is_file():
-            masks = _checked_masks(mask_path, source.size)
+            masks = iter_stage_masks(mask_path, source.size)
         else:
             warnings.append(f"no walker masks at {MASK_FILE}: data edges are taken inside the model walkers' "
                             "support region instead (more clutter)")

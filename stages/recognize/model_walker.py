@@ -57,9 +57,9 @@ import cv2
 import numpy as np
 import torch
 
-from schemas.body import CHAINS, JOINT_INDEX, JOINT_NAMES, PARENTS, Body
+from schemas.body import CHAINS, JOINT_INDEX, JOINT_NAMES, Body
 from schemas.gait import GaitPrior
-from schemas.kinematics import planar_joint_positions, segment_angles
+from schemas.kinematics import part_lateral_offsets, planar_joint_positions, segment_angles
 
 CHAIN_NAMES: tuple[str, ...] = tuple(CHAINS)
 """Region labels 1..5 of a template (0 is background): head_torso, l_arm, r_arm, l_leg, r_leg."""
@@ -144,16 +144,6 @@ class ViewGeometry:
             raise ValueError(f"near_side must be +1 or -1, got {self.near_side!r}")
         if not self.distance_m > 0:
             raise ValueError(f"distance_m must be positive, got {self.distance_m!r}")
-
-
-def part_lateral_offsets(body: Body) -> np.ndarray:
-    """(12,) metres: each part's offset along the walker's right (+Z) axis (left parts < 0)."""
-    z = np.zeros(12)
-    offsets = body.rest_offsets
-    for j, parent in enumerate(PARENTS):
-        z[j] = offsets[j, 2] + (z[parent] if parent >= 0 else 0.0)
-    z[0] = 0.0  # the root's offset is its skeleton-space position, not a lateral offset
-    return z
 
 
 def chain_depth_rank(body: Body, view: ViewGeometry) -> np.ndarray:

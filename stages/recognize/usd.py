@@ -21,15 +21,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Usd, UsdGeom
+from pxr import Usd
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
 from pipeline.usd.camera import read_camera
 from pipeline.usd.shot_info import author_gait, read_gait, read_resolution
-from pipeline.usd.walker import author_walker_animation, read_motion
+from pipeline.usd.walker import author_walker_animation, read_motion, root_track_world
 from schemas.body import DEFAULT_HEIGHT_M, Body
-from schemas.kinematics import quat_to_matrix, sagittal_to_local_rotations
+from schemas.kinematics import root_heading, sagittal_to_local_rotations
 from schemas.motion import Motion
 from stages.recognize.core import RecognizeResult, WalkerGeometry, walker_geometry
 
@@ -53,16 +53,6 @@ class RecognizeInputs:
     direction: str
 
 
-def _skeleton_to_world(stage: Usd.Stage, frames: range) -> np.ndarray:
-    prim = stage.GetPrimAtPath(prims.SKELETON)
-    cache = UsdGeom.XformCache()
-    out = []
-    for k in frames:
-        cache.SetTime(Usd.TimeCode(k))
-        out.append(np.array(cache.GetLocalToWorldTransform(prim)).T)
-    return np.stack(out)
-
-
 def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float]) -> RecognizeInputs:
     """Read the camera, the root track and the gait flags at `frames` (time codes).
 
@@ -78,11 +68,7 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float]) 
     except ValueError as exc:
         raise BadInputError(f"no walker root track to recognize from ({exc}); run preprocess first") from None
     gait = read_gait(stage, frames)
-    to_world = _skeleton_to_world(stage, frames)
-    root_local = motion.translations[:, 0]
-    root = np.einsum("tab,tb->ta", to_world[:, :3, :3], root_local) + to_world[:, :3, 3]
-    r_root = quat_to_matrix(motion.rotations[:, 0])  # skeleton space
-    forward = np.einsum("tab,tb->ta", to_world[:, :3, :3], r_root[:, :, 0])  # local +X is forward
+    _, root, forward = root_track_world(stage, frames, motion)
     usable = None  # every frame, when preprocess did not say (read_gait reads unauthored as False)
     walker = stage.GetPrimAtPath(prims.WALKER)
     vis_attr = walker.GetAttribute("walkcap:walker:fullyVisible") if walker else None
@@ -92,13 +78,6 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float]) 
     h = gait.get("height_m") or DEFAULT_HEIGHT_M
     return RecognizeInputs(geometry, Body(float(h)), motion, float(stage.GetTimeCodesPerSecond()),
                            gait.get("direction", "unknown"))
-
-
-def root_heading(rotations: np.ndarray) -> np.ndarray:
-    """(T,) heading (radians about +Y; 0 faces +X) of root rotations (T, 4): the yaw of the
-    rotated local +X axis (the walker's forward), whatever tilt the rotation also holds."""
-    fwd = quat_to_matrix(rotations)[:, :, 0]
-    return np.arctan2(-fwd[:, 2], fwd[:, 0])
 
 
 def fitted_motion(root_track: Motion, theta: np.ndarray) -> Motion:

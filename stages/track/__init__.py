@@ -22,24 +22,12 @@ STAGE_VERSION = 1
 MASK_FILE = "masks/walker.mkv"
 
 
-def _checked_masks(path, size: tuple[int, int]):
-    """Masks from the preprocess mask video, checked against the processing raster (w, h)."""
-    from pipeline.errors import BadInputError
-    from pipeline.mask_video import iter_masks
-
-    w, h = size
-    for mask in iter_masks(path):
-        if mask.shape != (h, w):
-            raise BadInputError(f"{path}: masks are {mask.shape[1]}x{mask.shape[0]}, the processing raster is "
-                                f"{w}x{h}; rerun preprocess (walkcap capture without --resume)")
-        yield mask
-
-
 def run(ctx: StageContext) -> StageOutcome:
     """Track the walker in `ctx.source` and author this stage's layer into `ctx.stage`."""
     import numpy as np
 
     from pipeline.errors import BadInputError
+    from pipeline.mask_video import iter_stage_masks
     from stages.track.config import TrackConfig
     from stages.track.core import track
     from stages.track.usd import author_track_layer, read_inputs, track_quality
@@ -52,7 +40,7 @@ def run(ctx: StageContext) -> StageOutcome:
     mask_path = ctx.run_dir / MASK_FILE
     masks = None
     if mask_path.is_file():
-        masks = _checked_masks(mask_path, source.size)
+        masks = iter_stage_masks(mask_path, source.size)
     else:
         warnings.append(f"no walker masks at {MASK_FILE}: tracking on brightness alone (it drifts)")
     bar = ctx.progress("track")

@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from schemas.body import CHAINS, JOINT_NAMES, PARENTS, Body
+from schemas.body import CHAINS, JOINT_NAMES, Body
+from schemas.kinematics import part_lateral_offsets
 
 CHAIN_NAMES: tuple[str, ...] = tuple(CHAINS)
 """head_torso, l_arm, r_arm, l_leg, r_leg (schemas.body.CHAINS order)."""
@@ -176,16 +177,6 @@ def outline_samples(shape: PartShape, spacing_m: float) -> PartSamples:
         nrm.append(normal)
         idx.append(np.full(len(p), j))
     return PartSamples(np.concatenate(pts), np.concatenate(idx).astype(np.int64), np.concatenate(nrm))
-
-
-def part_lateral_offsets(body: Body) -> np.ndarray:
-    """(12,) metres along the walker's right (+Z): each part's sagittal plane (left < 0)."""
-    z = np.zeros(12)
-    offsets = body.rest_offsets
-    for j, parent in enumerate(PARENTS):
-        z[j] = offsets[j, 2] + (z[parent] if parent >= 0 else 0.0)
-    z[0] = 0.0  # the root's offset is its skeleton-space position, not a lateral offset
-    return z
 
 
 def chain_lateral_offsets(body: Body) -> np.ndarray:

@@ -24,15 +24,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Sdf, Usd
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
 from pipeline.usd.camera import read_camera
 from pipeline.usd.shot_info import author_gait, read_gait, read_resolution
-from pipeline.usd.walker import author_walker_animation, read_motion
+from pipeline.usd.walker import author_walker_animation, read_motion, root_track_world
 from schemas.body import DEFAULT_HEIGHT_M, REST_Z_ANGLES, Body
-from schemas.kinematics import quat_about_y, quat_multiply, quat_to_matrix, sagittal_to_local_rotations
+from schemas.kinematics import quat_about_y, quat_multiply, quat_to_matrix, root_heading, sagittal_to_local_rotations
 from schemas.motion import Motion
 from stages.track.core import TrackInputs, TrackResult
 from stages.track.manipulator import chain_homographies
@@ -61,22 +61,6 @@ class TrackStageInputs:
     fps: float
 
 
-def _skeleton_to_world(stage: Usd.Stage, frames: range) -> np.ndarray:
-    prim = stage.GetPrimAtPath(prims.SKELETON)
-    cache = UsdGeom.XformCache()
-    out = []
-    for k in frames:
-        cache.SetTime(Usd.TimeCode(k))
-        out.append(np.array(cache.GetLocalToWorldTransform(prim)).T)
-    return np.stack(out)
-
-
-def root_heading(rotations: np.ndarray) -> np.ndarray:
-    """(T,) yaw (radians about +Y; 0 faces +X) of root rotations (T, 4)."""
-    fwd = quat_to_matrix(rotations)[:, :, 0]
-    return np.arctan2(-fwd[:, 2], fwd[:, 0])
-
-
 def planar_angles(rotations: np.ndarray, heading: np.ndarray) -> np.ndarray:
     """(T, 12) in-plane angles θ of local rotations (T, 12, 4) (the inverse of
     schemas.kinematics.sagittal_to_local_rotations; any out-of-plane part is dropped)."""
@@ -98,10 +82,7 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], 
     except ValueError as exc:
         raise BadInputError(f"no walker animation to track from ({exc}); run recognize first") from None
     gait = read_gait(stage, frames)
-    to_world = _skeleton_to_world(stage, frames)
-    root = np.einsum("tab,tb->ta", to_world[:, :3, :3], motion.translations[:, 0]) + to_world[:, :3, 3]
-    r_root = quat_to_matrix(motion.rotations[:, 0])
-    forward = np.einsum("tab,tb->ta", to_world[:, :3, :3], r_root[:, :, 0])
+    to_world, root, forward = root_track_world(stage, frames, motion)
     heading = root_heading(motion.rotations[:, 0])
     theta = planar_angles(motion.rotations, heading)
     body = Body(float(gait.get("height_m") or DEFAULT_HEIGHT_M))
