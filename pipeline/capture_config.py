@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from stages.preprocess.config import PreprocessConfig
 from stages.recognize.config import RecognizeConfig
+from stages.texture.config import TextureConfig
 from stages.track.config import TrackConfig
 
 
@@ -34,6 +35,7 @@ class CaptureConfig:
     preprocess: PreprocessConfig = PreprocessConfig()
     recognize: RecognizeConfig = RecognizeConfig()
     track: TrackConfig = TrackConfig()
+    texture: TextureConfig = TextureConfig()
 
     def __post_init__(self) -> None:
         if self.max_size < 0 or 0 < self.max_size < 64:
@@ -46,6 +48,7 @@ def capture_stages():
     """The capture stages that exist, weakest layer first."""
     from stages.preprocess import SPEC as PREPROCESS
     from stages.recognize import SPEC as RECOGNIZE
+    from stages.texture import SPEC as TEXTURE
     from stages.track import SPEC as TRACK
 
-    return [PREPROCESS, RECOGNIZE, TRACK]
+    return [PREPROCESS, RECOGNIZE, TRACK, TEXTURE]

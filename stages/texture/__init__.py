@@ -1,0 +1,77 @@
+"""The texture stage (Cheng & Moura §VII): each body part's texture from the tracked walker.
+
+Reads the composed stage (track over recognize over preprocess over model), the frames and the
+walker masks of preprocess; unwarps every frame's visible walker pixels into each part's texture
+space through the tracked pose and merges them with visibility weights (`core`). Writes
+`textures/<part>.png` (sRGB) and `layers/texture.usda` (the part materials, fit:texture).
+
+Modules: `config` (TextureConfig), `atlas` (texel → surface point of each part), `core` (the
+pure recovery), `usd` (the stage's USD edge).
+
+Not done here: the paper's refinement of the background with the final walker masks. The
+preprocess mosaic already excludes every mover by its motion mask, and on the real clip its plate
+matches the frames at 33 dB outside the movers; the remaining error there is the sun flare and
+exposure drift, which a re-median with other masks would not remove.
+"""
+
+from __future__ import annotations
+
+from pipeline.runner import StageContext, StageOutcome, StageSpec
+
+STAGE_VERSION = 1
+MASK_FILE = "masks/walker.mkv"
+
+
+def run(ctx: StageContext) -> StageOutcome:
+    """Recover the part textures of `ctx.source`'s walker and author this stage's layer."""
+    from pipeline.errors import BadInputError
+    from pipeline.images import write_rgb8
+    from pipeline.mask_video import iter_stage_masks
+    from stages.texture.config import TextureConfig
+    from stages.texture.core import recover_textures
+    from stages.texture.usd import (
+        author_texture_layer,
+        read_inputs,
+        texture_file,
+        texture_quality,
+    )
+
+    cfg = ctx.config if isinstance(ctx.config, TextureConfig) else TextureConfig()
+    source = ctx.source
+    n = source.frame_count
+    warnings: list[str] = []
+    inputs = read_inputs(ctx.stage, range(n), source.scale_xy, source.size, cfg)
+    mask_path = ctx.run_dir / MASK_FILE
+    masks = None
+    if mask_path.is_file():
+        masks = iter_stage_masks(mask_path, source.size)
+    else:
+        warnings.append(f"no walker masks at {MASK_FILE}: textures sampled wherever the model is "
+                        "(a pose error paints the background onto the walker)")
+    bar = ctx.progress("texture")
+    try:
+        result = recover_textures(source.frames(), masks, inputs, cfg, progress=bar.update)
+    except ValueError as exc:
+        raise BadInputError(f"texture: {exc}") from None
+    finally:
+        bar.close()
+    (ctx.run_dir / "textures").mkdir(exist_ok=True)
+    files = []
+    for name, image in result.textures.items():
+        write_rgb8(ctx.run_dir / texture_file(name), image)
+        files.append(texture_file(name))
+    author_texture_layer(ctx.stage, result)
+    warnings.extend(result.notes)
+    quality = {
+        "texture": texture_quality(result),
+        "observed_fraction_median": float(sorted(result.observed_fraction.values())[len(result.observed_fraction) // 2]),
+        "frames_with_samples": float(int((result.samples_per_frame > 0).sum())),
+    }
+    quality.update({f"observed_fraction_{k}": round(v, 4) for k, v in result.observed_fraction.items()})
+    per_frame = {"samples": [int(v) for v in result.samples_per_frame]}
+    return StageOutcome(files=tuple(files), quality=quality, per_frame=per_frame, warnings=tuple(warnings))
+
+
+SPEC = StageSpec("texture", STAGE_VERSION, run, "texture")
+
+__all__ = ["SPEC", "STAGE_VERSION", "run"]

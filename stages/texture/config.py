@@ -1,0 +1,59 @@
+"""Config of the texture stage (Cheng & Moura §VII): one frozen dataclass, a docstring per field.
+
+Pixel quantities are pixels of the PROCESSING raster (the frames the stage sees).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TextureConfig:
+    """Per-part texture recovery from the tracked walker."""
+
+    size: int = 128
+    """Side of each part's square texture, texels. At the default processing size (640 px) a
+    1.7 m walker is ~250 px tall, and a torso's visible half-circumference is ~70 px, so 128
+    texels around the whole section already sample it finer than the video does."""
+
+    max_view_angle_deg: float = 75.0
+    """A texel contributes from a frame only if its surface normal is within this angle of the
+    direction to the camera: grazing views smear one pixel over many texels."""
+
+    view_weight_power: float = 2.0
+    """A sample's weight is cos(view angle) to this power (frontal views count most)."""
+
+    anchor_weight: float = 2.0
+    """Extra weight of samples from anchor and complement-anchor frames (the paper takes the
+    templates from them: the limbs are spread apart there, so least occluded)."""
+
+    occlusion_tolerance_m: float = 0.005
+    """A texel is hidden when another part's surface lies in front of it on the same pixel by
+    more than this (metres). Small: where two parts meet (hip, shoulder) their surfaces cross,
+    and either may show."""
+
+    min_observed_fraction: float = 0.02
+    """A part whose seen texels are fewer than this fraction of its texture counts as unseen
+    (it takes its left/right counterpart's texture): a part glimpsed at a few texels along an
+    occluder's edge would otherwise spread those mixed pixels over its whole texture."""
+
+    mask_erosion_px: int = 1
+    """Samples are taken only inside the walker mask eroded by this many pixels: at the mask's
+    edge a pixel mixes walker and background."""
+
+    def __post_init__(self) -> None:
+        if not 8 <= self.size <= 2048:
+            raise ValueError(f"texture.size must be 8 … 2048 texels, got {self.size}")
+        if not 0.0 < self.max_view_angle_deg < 90.0:
+            raise ValueError(f"texture.max_view_angle_deg must be in (0, 90), got {self.max_view_angle_deg}")
+        if self.view_weight_power < 0:
+            raise ValueError(f"texture.view_weight_power must be ≥ 0, got {self.view_weight_power}")
+        if self.anchor_weight < 1.0:
+            raise ValueError(f"texture.anchor_weight must be ≥ 1, got {self.anchor_weight}")
+        if self.occlusion_tolerance_m < 0:
+            raise ValueError(f"texture.occlusion_tolerance_m must be ≥ 0, got {self.occlusion_tolerance_m}")
+        if not 0.0 <= self.min_observed_fraction < 1.0:
+            raise ValueError(f"texture.min_observed_fraction must be in [0, 1), got {self.min_observed_fraction}")
+        if not 0 <= self.mask_erosion_px <= 10:
+            raise ValueError(f"texture.mask_erosion_px must be 0 … 10, got {self.mask_erosion_px}")

@@ -1,0 +1,91 @@
+"""The texture stage's USD edge: reads the composed stage, authors `layers/texture.usda`.
+
+Reads (from the layers below: track over recognize over preprocess over model):
+- /Shot's raster (WalkcapShotAPI resolution) and /Shot/Camera at every frame;
+- the bound SkelAnimation and the Skeleton's transform (each part's world matrix per frame,
+  evaluated by our forward kinematics, which the tests hold equal to UsdSkel's);
+- WalkcapGaitAPI: heightM (the body model's size), anchor and complement-anchor frames.
+
+Writes (into the stage's edit target, this stage's own layer): one UsdPreviewSurface material
+per part under /Shot/Walker/Looks with its texture `../textures/<part>.png` (sRGB, authored),
+bound to the part mesh; and walkcap:fit:texture. This module is the only one in the stage
+that imports pxr.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pxr import Usd
+
+from pipeline.errors import BadInputError
+from pipeline.usd.camera import read_camera
+from pipeline.usd.shot_info import author_gait, read_gait, read_resolution
+from pipeline.usd.walker import author_part_materials, read_motion, root_track_world
+from schemas.body import DEFAULT_HEIGHT_M, JOINT_INDEX, JOINT_NAMES, Body
+from schemas.geometry import part_mesh
+from schemas.kinematics import local_to_world_matrices
+from stages.texture.atlas import part_atlas
+from stages.texture.config import TextureConfig
+from stages.texture.core import TextureInputs, TextureResult
+
+TEXTURE_DIR = "textures"
+
+
+def texture_file(part: str) -> str:
+    """A part's texture, relative to the run directory."""
+    return f"{TEXTURE_DIR}/{part}.png"
+
+
+def _mirror() -> tuple[int, ...]:
+    def twin(name: str) -> int:
+        if name.startswith("l_"):
+            return JOINT_INDEX["r_" + name[2:]]
+        if name.startswith("r_"):
+            return JOINT_INDEX["l_" + name[2:]]
+        return JOINT_INDEX[name]
+
+    return tuple(twin(n) for n in JOINT_NAMES)
+
+
+def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], image_size: tuple[int, int],
+                cfg: TextureConfig) -> TextureInputs:
+    """The tracked walker and the camera at `frames`, in the processing raster's pixels."""
+    res = read_resolution(stage)
+    if res is None:
+        raise BadInputError("the stage has no walkcap:shot:resolution on /Shot; run preprocess first")
+    camera = read_camera(stage, res[0], res[1], frames)
+    try:
+        motion = read_motion(stage, frames)
+    except ValueError as exc:
+        raise BadInputError(f"no walker animation to texture ({exc}); run recognize and track first") from None
+    gait = read_gait(stage, frames)
+    body = Body(float(gait.get("height_m") or DEFAULT_HEIGHT_M))
+    to_world, _, _ = root_track_world(stage, frames, motion)
+    joints = local_to_world_matrices(motion.rotations, motion.translations)  # (T, 12, 4, 4) skeleton space
+    sx, sy = scale_xy
+    start = frames.start if len(frames) else 0
+    anchors = [a - start for a in (gait.get("anchors") or []) + (gait.get("complement_anchors") or [])]
+    return TextureInputs(
+        part_names=JOINT_NAMES,
+        atlases=tuple(part_atlas(part_mesh(body.part(j)), cfg.size) for j in range(len(JOINT_NAMES))),
+        part_to_world=np.einsum("tab,tjbc->tjac", to_world, joints),
+        world_to_camera=np.linalg.inv(camera.cam_to_world),
+        focal_px=np.stack([camera.focal_px * sx, camera.focal_px * sy], axis=1),
+        principal_px=(camera.cx * sx, camera.cy * sy),
+        image_size=image_size,
+        anchor_frames=frozenset(a for a in anchors if 0 <= a < len(frames)),
+        mirror=_mirror(),
+    )
+
+
+def texture_quality(result: TextureResult) -> float:
+    """walkcap:fit:texture in [0, 1]: the fraction of the parts that the video textured (not
+    mirrored or filled with a mean colour)."""
+    names = list(result.source)
+    return float(sum(result.source[n] == "video" for n in names) / len(names)) if names else 0.0
+
+
+def author_texture_layer(stage: Usd.Stage, result: TextureResult) -> None:
+    """Bind each part's recovered texture (the files are written by the caller) and the fit."""
+    author_part_materials(stage, {n: f"../{texture_file(n)}" for n in result.textures})
+    author_gait(stage, fit={"texture": texture_quality(result)})
