@@ -4,7 +4,9 @@ Reads (from the layers below: track over recognize over preprocess over model):
 - /Shot's raster (WalkcapShotAPI resolution) and /Shot/Camera at every frame;
 - the bound SkelAnimation and the Skeleton's transform (each part's world matrix per frame,
   evaluated by our forward kinematics, which the tests hold equal to UsdSkel's);
-- WalkcapGaitAPI: heightM (the body model's size), anchor and complement-anchor frames.
+- each part mesh as composed (points, triangles, `st`), taken to its joint's frame through the
+  Skeleton's bind transforms: a layer above the model may have reshaped a part;
+- WalkcapGaitAPI: anchor and complement-anchor frames.
 
 Writes (into the stage's edit target, this stage's own layer): one UsdPreviewSurface material
 per part under /Shot/Walker/Looks with its texture `../textures/<part>.png` (sRGB, authored),
@@ -15,14 +17,15 @@ that imports pxr.
 from __future__ import annotations
 
 import numpy as np
-from pxr import Usd
+from pxr import Usd, UsdGeom, UsdSkel
 
 from pipeline.errors import BadInputError
+from pipeline.usd import prims
 from pipeline.usd.camera import read_camera
 from pipeline.usd.shot_info import author_gait, read_gait, read_resolution
 from pipeline.usd.walker import author_part_materials, read_motion, root_track_world
-from schemas.body import DEFAULT_HEIGHT_M, JOINT_INDEX, JOINT_NAMES, Body
-from schemas.geometry import part_mesh
+from schemas.body import JOINT_INDEX, JOINT_NAMES
+from schemas.geometry import PartMesh
 from schemas.kinematics import local_to_world_matrices
 from stages.texture.atlas import part_atlas
 from stages.texture.config import TextureConfig
@@ -47,6 +50,36 @@ def _mirror() -> tuple[int, ...]:
     return tuple(twin(n) for n in JOINT_NAMES)
 
 
+def read_part_meshes(stage: Usd.Stage) -> list[PartMesh]:
+    """Every part's composed mesh in its joint's frame (joint order), checked for what the
+    texture stage needs: triangles and one `st` per point."""
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath(prims.SKELETON))
+    bind = skel.GetBindTransformsAttr().Get() if skel else None
+    if not bind or len(bind) != len(JOINT_NAMES):
+        raise BadInputError(f"{prims.SKELETON} has no bind transforms for the {len(JOINT_NAMES)} joints; "
+                            "the model layer is missing or broken (rerun the capture)")
+    meshes = []
+    for j, name in enumerate(JOINT_NAMES):
+        where = prims.part_mesh_path(name)
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(where))
+        if not mesh:
+            raise BadInputError(f"no part mesh at {where}; the model layer is missing or broken (rerun the capture)")
+        points = np.asarray(mesh.GetPointsAttr().Get() or [], dtype=np.float64).reshape(-1, 3)
+        counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int64)
+        indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], dtype=np.int64)
+        st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+        uv = np.asarray(st.Get() if st else [], dtype=np.float64).reshape(-1, 2)
+        if (not len(points) or not len(counts) or (counts != 3).any() or indices.size != 3 * len(counts)
+                or indices.min() < 0 or indices.max() >= len(points)):
+            raise BadInputError(f"{where}: the texture stage needs a triangle mesh (faceVertexCounts all 3)")
+        if len(uv) != len(points) or st.GetInterpolation() != UsdGeom.Tokens.vertex:
+            raise BadInputError(f"{where}: the texture stage needs vertex-interpolated st, one per point")
+        to_local = np.linalg.inv(np.array(bind[j]).T)
+        local = points @ to_local[:3, :3].T + to_local[:3, 3]
+        meshes.append(PartMesh(points=local, triangles=indices.reshape(-1, 3).astype(np.int32), uv=uv))
+    return meshes
+
+
 def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], image_size: tuple[int, int],
                 cfg: TextureConfig) -> TextureInputs:
     """The tracked walker and the camera at `frames`, in the processing raster's pixels."""
@@ -59,7 +92,6 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], 
     except ValueError as exc:
         raise BadInputError(f"no walker animation to texture ({exc}); run recognize and track first") from None
     gait = read_gait(stage, frames)
-    body = Body(float(gait.get("height_m") or DEFAULT_HEIGHT_M))
     to_world, _, _ = root_track_world(stage, frames, motion)
     joints = local_to_world_matrices(motion.rotations, motion.translations)  # (T, 12, 4, 4) skeleton space
     sx, sy = scale_xy
@@ -67,7 +99,7 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], 
     anchors = [a - start for a in (gait.get("anchors") or []) + (gait.get("complement_anchors") or [])]
     return TextureInputs(
         part_names=JOINT_NAMES,
-        atlases=tuple(part_atlas(part_mesh(body.part(j)), cfg.size) for j in range(len(JOINT_NAMES))),
+        atlases=tuple(part_atlas(mesh, cfg.size) for mesh in read_part_meshes(stage)),
         part_to_world=np.einsum("tab,tjbc->tjac", to_world, joints),
         world_to_camera=np.linalg.inv(camera.cam_to_world),
         focal_px=np.stack([camera.focal_px * sx, camera.focal_px * sy], axis=1),
