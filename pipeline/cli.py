@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("renders.command", "render a stage with Mitsuba to a video or image frames"),
     "check": ("pipeline.validate_command", "validate a stage against the walkcap USD contract"),
     "package": ("pipeline.package_command", "package a stage as a flattened .usdz with its textures"),
+    "report": ("pipeline.report_command", "write a self-contained HTML report (and report.json) of a capture run"),
 }
 """Subcommand → (module, one-line help). Modules are imported only when their command runs."""
 
