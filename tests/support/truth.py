@@ -49,36 +49,10 @@ def walker_masks(truth_root: str | Path, work_dir: str | Path, frames: range | N
                  size: tuple[int, int] | None = None):
     """Yield (frame, bool (H, W)) silhouettes of the truth walker, rendered by the Mitsuba bridge.
 
-    The truth directory is copied into `work_dir` and a strongest sublayer added there that hides
-    the background and makes every part flat white (so dark texels still count), then rendered.
+    `renders.silhouette.render_silhouettes` (a throw-away root over the stage that hides the
+    background and makes every part flat white, so dark texels still count); its temporary
+    files go under `work_dir` and are gone once the scene is loaded.
     """
-    import shutil
+    from renders.silhouette import render_silhouettes
 
-    from pxr import Sdf
-
-    from pipeline.images import write_rgb8
-    from pipeline.usd.stage import set_layer_metadata
-    from pipeline.usd.walker import author_part_materials
-    from renders.render import render_frames
-    from schemas.body import JOINT_NAMES
-
-    src = Path(truth_root)
-    dst_dir = Path(work_dir) / "masks_stage"
-    if dst_dir.exists():
-        shutil.rmtree(dst_dir)
-    shutil.copytree(src.parent, dst_dir, ignore=shutil.ignore_patterns("*.mp4"))
-    root_path = dst_dir / src.name
-    root = Sdf.Layer.FindOrOpen(str(root_path))
-    layer = Sdf.Layer.CreateNew(str(dst_dir / "layers" / "silhouette.usda"))
-    set_layer_metadata(layer, root.timeCodesPerSecond)
-    layer.Save()
-    root.subLayerPaths.insert(0, "./layers/silhouette.usda")
-    root.Save()
-    stage = Usd.Stage.Open(str(root_path))
-    stage.SetEditTarget(layer)
-    write_rgb8(dst_dir / "textures" / "white.png", np.full((1, 1, 3), 255, np.uint8))
-    author_part_materials(stage, {n: "../textures/white.png" for n in JOINT_NAMES})
-    UsdGeom.Imageable(stage.GetPrimAtPath(prims.BACKGROUND)).CreateVisibilityAttr().Set(UsdGeom.Tokens.invisible)
-    layer.Save()
-    for k, image in render_frames(root_path, frames=frames, size=size, spp=4):
-        yield k, image.max(axis=2) > 0.5
+    yield from render_silhouettes(truth_root, frames=frames, size=size, spp=4, work_dir=work_dir)
