@@ -21,10 +21,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "capture": ("pipeline.capture_command", "capture a walker from a video into a USD run directory"),
     "synth": ("pipeline.synth_command", "make a synthetic walking shot with its ground-truth stage"),
     "render": ("renders.command", "render a stage with Mitsuba to a video or image frames"),
+    "compare": ("renders.compare_command", "render a stage and score it against its video (PSNR, SSIM, IoU, ΔE)"),
     "remix": ("pipeline.remix_command", "make a new stage from a capture by override layers (background, motion, period, textures)"),
     "check": ("pipeline.validate_command", "validate a stage against the walkcap USD contract"),
     "package": ("pipeline.package_command", "package a stage as a flattened .usdz with its textures"),
     "report": ("pipeline.report_command", "write a self-contained HTML report (and report.json) of a capture run"),
+    "demo": ("pipeline.demo_command", "capture, compare and report the embedded real clip; prints where the results are"),
 }
 """Subcommand → (module, one-line help). Modules are imported only when their command runs."""
 
