@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "check": ("pipeline.validate_command", "validate a stage against the walkcap USD contract"),
     "package": ("pipeline.package_command", "package a stage as a flattened .usdz with its textures"),
     "report": ("pipeline.report_command", "write a self-contained HTML report (and report.json) of a capture run"),
+    "demo": ("pipeline.demo_command", "capture, compare and report the embedded real clip; prints where the results are"),
 }
 """Subcommand → (module, one-line help). Modules are imported only when their command runs."""
 
