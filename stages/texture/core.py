@@ -106,84 +106,95 @@ class TextureResult:
     notes: tuple[str, ...] = field(default=())
 
 
-def _project(points_world: np.ndarray, w2c: np.ndarray, focal: np.ndarray, principal: tuple[float, float]):
-    """(N, 3) world → (pixels (N, 2), depth (N,) metres in front of the camera)."""
-    pc = points_world @ w2c[:3, :3].T + w2c[:3, 3]
-    depth = -pc[:, 2]
-    safe = np.where(depth > 1e-9, depth, 1e-9)
-    x = principal[0] + focal[0] * pc[:, 0] / safe
-    y = principal[1] - focal[1] * pc[:, 1] / safe
-    return np.stack([x, y], axis=1), depth
+_REMAP_ROW = 4096
 
 
-class _Accumulator:
-    """Weighted colour sums per texel of every part, in linear light."""
+class _Texels:
+    """Every part's texels in one array (part after part), so a frame is a few array operations
+    rather than a loop over parts (float32: micrometres at walker scale)."""
 
     def __init__(self, atlases: tuple[PartAtlas, ...]):
-        self.weight = [np.zeros(len(a.texel)) for a in atlases]
-        self.colour = [np.zeros((len(a.texel), 3)) for a in atlases]
-        self.frames = [0] * len(atlases)
+        self.offsets = np.concatenate([[0], np.cumsum([len(a.texel) for a in atlases])]).astype(np.int64)
+        self.points = np.concatenate([a.points for a in atlases]).astype(np.float32)
+        self.normals = np.concatenate([a.normals for a in atlases]).astype(np.float32)
+        self.part = np.repeat(np.arange(len(atlases)), np.diff(self.offsets))
+        self.count = int(self.offsets[-1])
 
 
 def _frame_samples(
-    inputs: TextureInputs, k: int, cfg: TextureConfig, cos_min: float
-) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Per part: (indices into the atlas, processing-pixel positions (n, 2), view cosines (n,))
-    of the texels frame k shows: in view, facing the camera and not hidden by a nearer part."""
+    inputs: TextureInputs, texels: _Texels, k: int, cfg: TextureConfig, cos_min: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(texel indices (n,) into `texels`, processing-pixel positions (n, 2), view cosines (n,))
+    of the texels frame k shows: in view, facing the camera and not hidden by another part."""
     w, h = inputs.image_size
-    w2c = inputs.world_to_camera[k]
-    cam_centre = np.linalg.inv(w2c)[:3, 3]
-    focal = inputs.focal_px[k]
-    front: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-    for p, atlas in enumerate(inputs.atlases):
-        m = inputs.part_to_world[k, p]
-        pts = atlas.points @ m[:3, :3].T + m[:3, 3]
-        nrm = atlas.normals @ m[:3, :3].T
-        view = cam_centre - pts
-        cos = np.einsum("na,na->n", nrm, view) / np.maximum(np.linalg.norm(view, axis=1), 1e-12)
-        facing = np.flatnonzero(cos > 0.0)
-        xy, depth = _project(pts[facing], w2c, focal, inputs.principal_px)
-        inside = (depth > 0) & (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
-        facing, xy, depth = facing[inside], xy[inside], depth[inside]
-        front.append((facing, xy, depth, cos[facing]))
+    # Everything in camera space (one matrix per part): the camera sits at the origin, so the
+    # direction to it from a point is minus the point.
+    mats = np.einsum("ab,pbc->pac", inputs.world_to_camera[k], inputs.part_to_world[k]).astype(np.float32)
+    pts = np.empty_like(texels.points)
+    nrm = np.empty_like(texels.normals)
+    for p in range(len(inputs.atlases)):
+        sl = slice(texels.offsets[p], texels.offsets[p + 1])
+        pts[sl] = texels.points[sl] @ mats[p, :3, :3].T + mats[p, :3, 3]
+        nrm[sl] = texels.normals[sl] @ mats[p, :3, :3].T
+    dot = -np.einsum("na,na->n", nrm, pts)
+    cand = np.flatnonzero(dot > 0.0)
+    pc = pts[cand]
+    cos = dot[cand] / np.maximum(np.sqrt(np.einsum("na,na->n", pc, pc)), 1e-12)
+    depth = -pc[:, 2]
+    safe = np.where(depth > 1e-9, depth, 1e-9)
+    fx, fy = inputs.focal_px[k]
+    cx, cy = inputs.principal_px
+    xy = np.stack([cx + fx * pc[:, 0] / safe, cy - fy * pc[:, 1] / safe], axis=1).astype(np.float64)
+    inside = (depth > 0) & (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
+    cand, xy, depth, cos = cand[inside], xy[inside], depth[inside], cos[inside]
+    if not len(cand):
+        return cand, xy, cos
     # Occlusion by OTHER parts only (a convex part's front-facing texels never hide each other,
     # and comparing a part with itself would make an obliquely seen part hide its own far
-    # texels): one z-buffer per part over the walker's box, nearest and second-nearest part per
-    # pixel, and each texel tested against the nearest part that is not its own.
-    boxes = [xy for _, xy, _, _ in front if len(xy)]
-    if not boxes:
-        return [(f[0], f[1], f[3]) for f in front]
-    allxy = np.concatenate(boxes)
-    x0, y0 = (int(v) for v in np.floor(allxy.min(axis=0)))
-    x1, y1 = (int(v) + 1 for v in np.floor(allxy.max(axis=0)))
-    bw, bh = x1 - x0, y1 - y0
-    zbuf = np.full((len(front), bh * bw), np.inf, dtype=np.float32)
+    # texels): one z-buffer per part over the walker's box, the nearest and second-nearest part
+    # per pixel, and each texel tested against the nearest part that is not its own.
+    n_parts = len(inputs.atlases)
+    col, row = xy[:, 0].astype(np.int64), xy[:, 1].astype(np.int64)
+    x0, y0 = int(col.min()), int(row.min())
+    bw, bh = int(col.max()) - x0 + 1, int(row.max()) - y0 + 1
+    pix = (row - y0) * bw + (col - x0)
+    part = texels.part[cand]
+    zbuf = np.full(n_parts * bh * bw, np.inf, dtype=np.float32)
+    np.minimum.at(zbuf, part * (bh * bw) + pix, depth.astype(np.float32))
+    zbuf = zbuf.reshape(n_parts, bh, bw)
     kernel = np.ones((3, 3), np.uint8)
-    pixels = []
-    for p, (_, xy, depth, _) in enumerate(front):
-        pix = (xy[:, 1].astype(np.int64) - y0) * bw + (xy[:, 0].astype(np.int64) - x0)
-        pixels.append(pix)
-        if len(depth):
-            np.minimum.at(zbuf[p], pix, depth.astype(np.float32))
-            zbuf[p] = cv2.erode(zbuf[p].reshape(bh, bw), kernel, borderType=cv2.BORDER_REPLICATE).ravel()
+    for p in np.unique(part):
+        zbuf[p] = cv2.erode(zbuf[p], kernel, borderType=cv2.BORDER_REPLICATE)
+    zbuf = zbuf.reshape(n_parts, bh * bw)
     nearest_part = np.argmin(zbuf, axis=0)
-    two = np.partition(zbuf, 1, axis=0) if len(front) > 1 else np.concatenate([zbuf, zbuf])
-    out = []
-    for p, ((facing, xy, depth, cos), pix) in enumerate(zip(front, pixels)):
-        occluder = np.where(nearest_part[pix] == p, two[1, pix], two[0, pix])
-        keep = (depth <= occluder + cfg.occlusion_tolerance_m) & (cos >= cos_min)
-        out.append((facing[keep], xy[keep], cos[keep]))
-    return out
+    two = np.partition(zbuf, 1, axis=0) if n_parts > 1 else np.concatenate([zbuf, zbuf])
+    occluder = np.where(nearest_part[pix] == part, two[1, pix], two[0, pix])
+    keep = (depth <= occluder + cfg.occlusion_tolerance_m) & (cos >= cos_min)
+    return cand[keep], xy[keep], cos[keep]
 
 
-def _bilinear(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Sample a float32 (H, W, 3) image at (n, 2) pixel positions (origin at the top-left
-    corner of the top-left pixel, so pixel centres are at integers + ½)."""
+def _bilinear_linear(frame: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Sample a uint8 sRGB (H, W, 3) frame at (n, 2) pixel positions (origin at the top-left
+    corner of the top-left pixel, so pixel centres are at integers + ½), interpolating in
+    linear light; only the box around the points is linearised."""
     if len(xy) == 0:
         return np.zeros((0, 3), np.float32)
-    mx = (xy[:, 0] - 0.5).astype(np.float32)[None, :]
-    my = (xy[:, 1] - 0.5).astype(np.float32)[None, :]
-    return cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
+    h, w = frame.shape[:2]
+    x0 = max(int(np.floor(xy[:, 0].min() - 1.5)), 0)
+    y0 = max(int(np.floor(xy[:, 1].min() - 1.5)), 0)
+    x1 = min(int(np.ceil(xy[:, 0].max() + 1.5)), w)
+    y1 = min(int(np.ceil(xy[:, 1].max() + 1.5)), h)
+    crop = srgb8_to_linear(frame[y0:y1, x0:x1])
+    # cv2.remap takes maps of < 32767 columns: lay the points out in rows of 4096.
+    n = len(xy)
+    rows = -(-n // _REMAP_ROW)
+    mx = np.zeros(rows * _REMAP_ROW, np.float32)
+    my = np.zeros(rows * _REMAP_ROW, np.float32)
+    mx[:n] = xy[:, 0] - 0.5 - x0
+    my[:n] = xy[:, 1] - 0.5 - y0
+    out = cv2.remap(crop, mx.reshape(rows, _REMAP_ROW), my.reshape(rows, _REMAP_ROW), cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1, 3)[:n]
 
 
 def _fill_unseen(colour: np.ndarray, seen: np.ndarray) -> np.ndarray:
@@ -215,12 +226,13 @@ def recover_textures(
     n = inputs.frame_count
     w, h = inputs.image_size
     cos_min = float(np.cos(np.radians(cfg.max_view_angle_deg)))
-    acc = _Accumulator(inputs.atlases)
+    texels = _Texels(inputs.atlases)
+    weight = np.zeros(texels.count)
+    colour = np.zeros((texels.count, 3))
+    frames_used = np.zeros(len(inputs.atlases), dtype=np.int64)
     samples = np.zeros(n, dtype=np.int64)
     erode = np.ones((2 * cfg.mask_erosion_px + 1,) * 2, np.uint8) if cfg.mask_erosion_px else None
     mask_iter: Iterator[np.ndarray] | None = iter(masks) if masks is not None else None
-    walker_sum = np.zeros(3)
-    walker_weight = 0.0
     k = -1
     for k, frame in enumerate(frames):
         if k >= n:
@@ -236,48 +248,48 @@ def recover_textures(
                 raise ValueError(f"mask {k}: expected ({h}, {w}), got {mask.shape}")
             if erode is not None:
                 mask = cv2.erode(mask.astype(np.uint8), erode).astype(bool)
-            if not mask.any():  # walker absent or hidden: nothing to take from this frame
-                if progress:
-                    progress(k + 1, n)
-                continue
-        linear = srgb8_to_linear(frame)
-        boost = cfg.anchor_weight if k in inputs.anchor_frames else 1.0
-        for p, (idx, xy, cos) in enumerate(_frame_samples(inputs, k, cfg, cos_min)):
-            if mask is not None and len(idx):
-                inside = mask[xy[:, 1].astype(np.int64), xy[:, 0].astype(np.int64)]
-                idx, xy, cos = idx[inside], xy[inside], cos[inside]
-            if not len(idx):
-                continue
-            rgb = _bilinear(linear, xy).astype(np.float64)
-            wgt = boost * cos**cfg.view_weight_power
-            np.add.at(acc.weight[p], idx, wgt)
-            np.add.at(acc.colour[p], idx, wgt[:, None] * rgb)
-            acc.frames[p] += 1
-            samples[k] += len(idx)
-            walker_sum += (wgt[:, None] * rgb).sum(axis=0)
-            walker_weight += float(wgt.sum())
+        if mask is not None and not mask.any():  # walker absent or hidden: nothing to take
+            if progress:
+                progress(k + 1, n)
+            continue
+        idx, xy, cos = _frame_samples(inputs, texels, k, cfg, cos_min)
+        if mask is not None and len(idx):
+            inside = mask[xy[:, 1].astype(np.int64), xy[:, 0].astype(np.int64)]
+            idx, xy, cos = idx[inside], xy[inside], cos[inside]
+        if len(idx):
+            rgb = _bilinear_linear(frame, xy).astype(np.float64)
+            boost = cfg.anchor_weight if k in inputs.anchor_frames else 1.0
+            wgt = boost * cos.astype(np.float64) ** cfg.view_weight_power
+            weight += np.bincount(idx, wgt, minlength=texels.count)
+            for c in range(3):
+                colour[:, c] += np.bincount(idx, wgt * rgb[:, c], minlength=texels.count)
+            frames_used += np.bincount(texels.part[idx], minlength=len(inputs.atlases)) > 0
+            samples[k] = len(idx)
         if progress:
             progress(k + 1, n)
     if k + 1 != n:
         raise ValueError(f"got {k + 1} frames, the stage describes {n}")
-    return _finish(inputs, cfg, acc, samples, walker_sum / walker_weight if walker_weight > 0 else None)
+    walker_mean = colour.sum(axis=0) / weight.sum() if weight.sum() > 0 else None
+    return _finish(inputs, cfg, texels, weight, colour, frames_used, samples, walker_mean)
 
 
-def _finish(inputs: TextureInputs, cfg: TextureConfig, acc: _Accumulator, samples: np.ndarray,
-            walker_mean: np.ndarray | None) -> TextureResult:
+def _finish(inputs: TextureInputs, cfg: TextureConfig, texels: _Texels, weight: np.ndarray, colour_sum: np.ndarray,
+            frames_used: np.ndarray, samples: np.ndarray, walker_mean: np.ndarray | None) -> TextureResult:
     size = cfg.size
     linear: dict[int, np.ndarray] = {}
     observed: dict[str, float] = {}
     source: dict[str, str] = {}
     notes: list[str] = []
     for p, (name, atlas) in enumerate(zip(inputs.part_names, inputs.atlases)):
-        seen_texels = acc.weight[p] > 0
+        sl = slice(texels.offsets[p], texels.offsets[p + 1])
+        part_weight, part_colour = weight[sl], colour_sum[sl]
+        seen_texels = part_weight > 0
         observed[name] = float(seen_texels.sum()) / (size * size)
         if observed[name] < max(cfg.min_observed_fraction, 1e-12):
             continue
         colour = np.zeros((size * size, 3))
         seen = np.zeros(size * size, dtype=bool)
-        colour[atlas.texel[seen_texels]] = acc.colour[p][seen_texels] / acc.weight[p][seen_texels, None]
+        colour[atlas.texel[seen_texels]] = part_colour[seen_texels] / part_weight[seen_texels, None]
         seen[atlas.texel[seen_texels]] = True
         linear[p] = _fill_unseen(colour.reshape(size, size, 3), seen.reshape(size, size))
         source[name] = "video"
@@ -298,7 +310,7 @@ def _finish(inputs: TextureInputs, cfg: TextureConfig, acc: _Accumulator, sample
     return TextureResult(
         textures=textures,
         observed_fraction=observed,
-        frames_used=dict(zip(inputs.part_names, acc.frames)),
+        frames_used={name: int(v) for name, v in zip(inputs.part_names, frames_used)},
         source=source,
         samples_per_frame=samples,
         notes=tuple(notes),
