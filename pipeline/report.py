@@ -674,10 +674,12 @@ def build_report(
 
     # compare: read it, or run it first.
     compare, why_not = _load_compare(run.run_dir)
+    compare_wall = 0.0
     if (compare is None or why_not) and run_compare and video_path is not None:
         from renders.compare_run import compare_stage
 
         log(f"compare: running first ({why_not})")
+        t_compare = time.monotonic()
         try:
             with FrameProgress("compare", enabled=progress_enabled) as bar:
                 compare = compare_stage(stage_path, video_path, out_dir=run.run_dir / "compare",
@@ -686,6 +688,7 @@ def build_report(
         except WalkcapError as exc:
             compare, why_not = None, f"compare failed: {exc}"
             log(why_not)
+        compare_wall = time.monotonic() - t_compare
     elif compare is None and not run_compare:
         why_not += " (--no-compare: run walkcap compare, or drop --no-compare)"
     elif compare is None:
@@ -736,8 +739,8 @@ def build_report(
     except WalkcapError as exc:
         validation, data["validation"] = H.unavailable("validation", "Validation", str(exc)), None
 
-    data["timings"] = None
-    timings, data["timings"] = _timings_section(run, compare, time.monotonic() - t0)
+    # The report's own time: a compare it ran is counted as compare's.
+    timings, data["timings"] = _timings_section(run, compare, time.monotonic() - t0 - compare_wall)
     sections = [summary, sheet, overlay, angles, camera, recognize, metrics, validation, timings]
     data["sections"] = {s.key: {"title": s.title, "available": s.available, "reason": s.reason} for s in sections}
     for s in sections:
