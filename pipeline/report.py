@@ -224,6 +224,22 @@ def _json_list(values: np.ndarray, digits: int = 3) -> list:
     return [round(float(v), digits) if math.isfinite(v) else None for v in np.asarray(values, dtype=np.float64)]
 
 
+def _json_safe(value: Any) -> Any:
+    """`value` with every NaN or infinity (which strict JSON cannot hold; a run.json may carry
+    them, Python's json reads them) replaced by None, numpy scalars made plain."""
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
 def _fmt(value: Any, spec: str) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "n/a"
@@ -767,7 +783,7 @@ def write_report(
     page, data = build_report(run_dir, video, run_compare, compare_options, progress_enabled, log)
     out = Path(run_dir) / REPORT_DIR
     write_text(out / "index.html", page)
-    write_text(out / "report.json", json.dumps(data, indent=1, allow_nan=False) + "\n")
+    write_text(out / "report.json", json.dumps(_json_safe(data), indent=1, allow_nan=False) + "\n")
     return data
 
 

@@ -191,6 +191,18 @@ def test_wrong_video_exits_3_and_a_missing_video_is_said_on_the_page(run_dir, ca
     assert "Unavailable" in page
 
 
+def test_non_finite_numbers_in_run_json_become_null_in_report_json(run_dir):
+    record = json.loads((run_dir / "run.json").read_text(encoding="utf-8"))
+    record["stages"]["preprocess"]["seconds"] = float("nan")
+    record["stages"]["model"]["fps"] = float("inf")
+    (run_dir / "run.json").write_text(json.dumps(record), encoding="utf-8")  # Python writes NaN, Infinity
+    _, data = _report(run_dir, "--no-compare")
+    strict = json.loads((run_dir / "report" / "report.json").read_text(encoding="utf-8"),
+                        parse_constant=lambda c: pytest.fail(f"report.json holds {c}"))
+    assert strict["timings"]["stages"]["preprocess"] is None
+    assert data["summary"]["stages"][0]["fps"] is None
+
+
 # -- the figures' cores ----------------------------------------------------------------------
 
 
