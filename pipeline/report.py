@@ -600,19 +600,21 @@ def _validation_section(stage_path: Path, run: RunInfo) -> tuple[H.Section, dict
 
 
 def _timings_section(run: RunInfo, compare: dict | None, report_s: float) -> tuple[H.Section, dict]:
-    stages = {name: e.get("seconds") for name, e in run.record["stages"].items() if isinstance(e, dict)}
-    capture_s = sum(float(v) for v in stages.values() if isinstance(v, (int, float)))
+    def seconds(v: Any) -> float | None:  # a recorded time, or None when absent or not a finite number
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
+    stages = {name: seconds(e.get("seconds")) for name, e in run.record["stages"].items() if isinstance(e, dict)}
+    capture_s = sum(v for v in stages.values() if v is not None)
     compare_s = None
     if compare and isinstance(compare.get("seconds"), dict):
-        compare_s = compare["seconds"].get("total")
+        compare_s = seconds(compare["seconds"].get("total"))
     rows_src = [(f"capture: {n}", v) for n, v in stages.items()] + [("capture (all stages)", capture_s)]
     rows_src += [("compare", compare_s), ("report", report_s)]
-    longest = max([float(v) for _, v in rows_src if isinstance(v, (int, float))] + [1e-9])
+    longest = max([v for _, v in rows_src if v is not None] + [1e-9])
     rows = []
     for label, v in rows_src:
-        bar = H.Raw(f'<span class="bar" style="width:{int(240 * float(v) / longest)}px"></span>'
-                    if isinstance(v, (int, float)) else "")
-        per_frame = f"{run.frame_count / float(v):.1f}" if isinstance(v, (int, float)) and v > 0 else "n/a"
+        bar = H.Raw(f'<span class="bar" style="width:{int(240 * v / longest)}px"></span>' if v is not None else "")
+        per_frame = f"{run.frame_count / v:.1f}" if v is not None and v > 0 else "n/a"
         rows.append((label, _fmt(v, ".2f"), per_frame, bar))
     body = ('<p class="note">Wall-clock seconds as recorded (run.json; compare.json), on the machine that ran '
             "them.</p>" + H.table(("step", "seconds", "frames/s", ""), rows, (False, True, True, False)))
