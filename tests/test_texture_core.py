@@ -21,6 +21,11 @@ from stages.texture.core import TextureInputs, recover_textures
 BODY = Body(1.7)
 SIZE = (200, 260)  # processing raster (w, h)
 FOCAL = 330.0
+EXACT = TextureConfig(size=32, mask_erosion_px=1, view_weight_power=2.0, anchor_weight=2.0)
+"""Samples one pixel inside the mask (a texel at a part's outline then never reads the
+background through the bilinear lookup), frontal views and the anchor frame (frame 0, limbs
+apart) weighted up (grazing views and overlapping limbs mix neighbouring parts' pixels at
+occlusion edges), so colours come back exact away from those edges."""
 
 
 def _mirror() -> tuple[int, ...]:
@@ -140,7 +145,7 @@ def test_recovers_flat_part_colours_with_occlusion():
     colours = rng.integers(40, 230, size=(12, 3))
     p2w, w2c = _scene()
     frames, masks = _paint(p2w, w2c, colours)
-    result = recover_textures(frames, masks, _inputs(p2w, w2c), TextureConfig(size=32))
+    result = recover_textures(frames, masks, _inputs(p2w, w2c), EXACT)
     for j, name in enumerate(JOINT_NAMES):
         tex = result.textures[name].reshape(-1, 3).astype(int)
         if result.source[name] != "video":

@@ -21,12 +21,17 @@ class TextureConfig:
     """A texel contributes from a frame only if its surface normal is within this angle of the
     direction to the camera: grazing views smear one pixel over many texels."""
 
-    view_weight_power: float = 2.0
-    """A sample's weight is cos(view angle) to this power (frontal views count most)."""
+    view_weight_power: float = 0.0
+    """A sample's weight is cos(view angle) to this power (> 0: frontal views count most). 0,
+    equal weights, makes each texel the least-squares fit to every frame that shows it, which is
+    what re-rendering the shot is judged on (power 2 measured ≤ 0.05 dB lower walker-box PSNR
+    on the synthetic panzoom BVH capture)."""
 
-    anchor_weight: float = 2.0
-    """Extra weight of samples from anchor and complement-anchor frames (the paper takes the
-    templates from them: the limbs are spread apart there, so least occluded)."""
+    anchor_weight: float = 1.0
+    """Weight of samples from anchor and complement-anchor frames relative to the others. The
+    paper takes the templates from those frames only (the limbs are spread apart there, so
+    least occluded); here every frame counts and the occlusion test decides, so the default
+    is 1 (2 made no measurable difference)."""
 
     occlusion_tolerance_m: float = 0.005
     """A texel is hidden when another part's surface lies in front of it on the same pixel by
@@ -38,9 +43,11 @@ class TextureConfig:
     (it takes its left/right counterpart's texture): a part glimpsed at a few texels along an
     occluder's edge would otherwise spread those mixed pixels over its whole texture."""
 
-    mask_erosion_px: int = 1
-    """Samples are taken only inside the walker mask eroded by this many pixels: at the mask's
-    edge a pixel mixes walker and background."""
+    mask_erosion_px: int = 0
+    """Samples are taken only inside the walker mask eroded by this many pixels (a pixel at
+    the mask's edge mixes walker and background). 0: the texels at the silhouette then fit the
+    frames they are drawn over. Eroding by 1 px cost 0.2 dB of walker-box PSNR on the synthetic
+    panzoom BVH capture, and 0.4 dB on the real clip together with power 2 and anchor weight 2."""
 
     def __post_init__(self) -> None:
         if not 8 <= self.size <= 2048:
