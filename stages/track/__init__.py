@@ -5,20 +5,27 @@ torso centre and all 12 in-plane joint angles frame by frame: per limb chain (he
 arm, front leg, back arm, back leg) a Gauss-Newton step on brightness constancy with the
 planar-manipulator Jacobian (eqs. 13–27), coarse to fine, with robust weights, joint limits,
 the posture prior, and a silhouette term against the walker mask (brightness alone drifts).
-Anchors are refined by AR(1) prediction and SSD search (eq. 10). Writes `layers/track.usda`
-(the refined SkelAnimation, anchors, fit:track, per-frame residuals).
+Before the refinement, discrete hypotheses (the gait model at nearby phases, each limb on a
+grid of angles) are scored against the mask, so a limb hidden in the torso's silhouette is
+found again. The parts' widths are measured on the mask as tracking goes. Anchors are refined
+by AR(1) prediction and SSD search (eq. 10). Writes `layers/track.usda` (the refined
+SkelAnimation, the part meshes at the measured widths, anchors, fit:track, per-frame
+residuals).
 
 Modules: `config` (TrackConfig), `parts` (sample points, part shapes), `manipulator` (planar FK,
 Jacobian eq. 14, chain-plane homographies eq. 16), `images` (blur levels, signed distance,
-bilinear sampling), `solver` (robust GN step, limits), `anchors` (eq. 10), `core` (the pure
-pipeline), `usd` (the stage's USD edge).
+bilinear sampling), `raster` (the model's silhouette), `search` (pose hypotheses before the
+refinement), `shape` (the walker's own part widths), `solver` (robust GN step, limits),
+`anchors` (eq. 10), `core` (the pure pipeline), `usd` (the stage's USD edge).
 """
 
 from __future__ import annotations
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
-STAGE_VERSION = 1
+STAGE_VERSION = 2
+"""2: hypothesis search (local phase, limb grids) before the refinement; part widths measured
+on the mask and authored as the part meshes."""
 MASK_FILE = "masks/walker.mkv"
 
 
@@ -30,6 +37,7 @@ def run(ctx: StageContext) -> StageOutcome:
     from pipeline.mask_video import iter_stage_masks
     from stages.track.config import TrackConfig
     from stages.track.core import track
+    from stages.track.shape import PART_GROUP, WIDTH_GROUPS
     from stages.track.usd import author_track_layer, read_inputs, track_quality
 
     cfg = ctx.config if isinstance(ctx.config, TrackConfig) else TrackConfig()
@@ -64,6 +72,10 @@ def run(ctx: StageContext) -> StageOutcome:
         "anchors": float(len(result.anchors)),
         "complement_anchors": float(len(result.complement_anchors)),
     }
+    # The measured part widths over the body model's (shape.WIDTH_GROUPS; left = right), as
+    # authored in the part meshes. Rounded like every figure here: a rerun is byte-identical.
+    for name, scale in zip(WIDTH_GROUPS, result.width_scales[[PART_GROUP.tolist().index(g) for g in range(len(WIDTH_GROUPS))]]):
+        quality[f"width_scale_{name}"] = round(float(scale), 4)
 
     def col(a):
         return [None if not np.isfinite(v) else round(float(v), 4) for v in a]
@@ -74,6 +86,7 @@ def run(ctx: StageContext) -> StageOutcome:
         "iou": col(result.iou),
         "iou_before": col(result.iou_initial),
         "brightness_rms": col(result.brightness_rms),
+        "phase_offset": col(result.phase_offset if result.phase_offset is not None else np.zeros(n)),
     }
     return StageOutcome(quality=quality, per_frame=per_frame, warnings=tuple(warnings))
 

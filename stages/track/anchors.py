@@ -79,7 +79,7 @@ def search_anchors(
             pred = prev + sign * delta
             if not (-radius <= pred <= n - 1 + radius):
                 break
-            centre = int(round(pred))
+            centre = round(pred)
             cands = [k for k in range(centre - radius, centre + radius + 1) if 0 <= k < n]
             if not cands:
                 break

@@ -137,6 +137,72 @@ class TrackConfig:
     """Per unmeasured frame, the deviation from Θ_fit carried over is multiplied by this: after
     a gap the posture fades back to the prior's instead of freezing the last measurement."""
 
+    search_phase: bool = True
+    """Before the refinement, try the whole posture at nearby phases of the gait model,
+    Θ_M(p(k) + δ) for δ on a grid (search.phase_search), scored by silhouette IoU: a walker's
+    steps drift from the recognised straight-line phase. Needs the layer below to be
+    recognize's (Θ_fit = Θ_M(p)); otherwise skipped."""
+
+    phase_search_range: float = 0.12
+    """Largest |δ| tried, cycles."""
+
+    phase_search_step: float = 0.02
+    """Grid step of δ, cycles."""
+
+    phase_sigma: float = 0.06
+    """σ of the prior on δ (cycles): the recognised phase is usually right to a few percent."""
+
+    phase_smooth_sigma: float = 0.04
+    """σ of the change of δ from the previous frame, cycles."""
+
+    phase_weight: float = 0.02
+    """Weight of the two phase priors against the IoU (an IoU of 0.02 per σ²)."""
+
+    search_limbs: bool = True
+    """Before the refinement, move each limb chain to the best of a grid of proximal (shoulder,
+    hip) and middle (elbow, knee) joint offsets, scored by the region gain of its area against
+    the mask (search.limb_search): Gauss-Newton cannot pull a limb out of the torso's
+    silhouette, where no outline of it is seen."""
+
+    search_proximal_deg: tuple[float, ...] = (-40.0, -32.0, -24.0, -16.0, -8.0, 0.0, 8.0, 16.0, 24.0, 32.0, 40.0)
+    """Offsets of the proximal joint tried, degrees."""
+
+    search_middle_deg: tuple[float, ...] = (-30.0, -15.0, 0.0, 15.0, 30.0)
+    """Offsets of the middle joint tried (with every proximal one), degrees."""
+
+    search_outside_cost: float = 1.0
+    """λ: the cost of a model pixel outside the mask against the gain of covering a mask pixel
+    (1 keeps the score the change of |model ∩ mask| − |model \\ mask|, an IoU proxy)."""
+
+    search_prior_deg: float = 15.0
+    """σ of the limb search's prior towards the prior mean, degrees."""
+
+    search_prior_px: float = 30.0
+    """Pixels of area one σ² of the limb search's prior costs."""
+
+    search_spacing_px: float = 2.0
+    """Spacing of the limb search's area sample points, pixels at the median walker scale."""
+
+    search_blur_px: float = 1.0
+    """σ of the blur of the limb search's gain map (smooths the score over candidates)."""
+
+    estimate_widths: bool = True
+    """Measure each part's in-plane width on the mask while tracking and scale the model's
+    parts to it (shape): clothes and build differ from the body model's. The scales are
+    authored as the part meshes of this stage's layer."""
+
+    width_limits: tuple[float, float] = (0.7, 1.8)
+    """Every width scale is clipped to this range."""
+
+    width_frames: int = 60
+    """Measurements kept per width group; then its scale is final."""
+
+    width_min_frames: int = 3
+    """A width group keeps the body model's width until it has this many measurements."""
+
+    width_min_points: int = 3
+    """Fewest union-boundary outline points on each flank of a part for it to be measured."""
+
     alpha0_frames: float = 2.0
     """α0: the anchor search radius around each AR(1)-predicted anchor (eq. 10), frames."""
 
@@ -162,3 +228,13 @@ class TrackConfig:
             raise ValueError("mask_area_ratio must be (low, high) with 0 < low < high")
         if self.alpha0_frames < 0:
             raise ValueError("alpha0_frames must be >= 0")
+        if self.phase_search_step <= 0 or self.phase_search_range < 0 or min(self.phase_sigma, self.phase_smooth_sigma) <= 0:
+            raise ValueError("phase_search_step, phase_sigma and phase_smooth_sigma must be > 0, phase_search_range >= 0")
+        if not self.search_proximal_deg or not self.search_middle_deg:
+            raise ValueError("search_proximal_deg and search_middle_deg need at least one offset each")
+        if self.search_spacing_px <= 0 or self.search_prior_deg <= 0:
+            raise ValueError("search_spacing_px and search_prior_deg must be positive")
+        if not 0 < self.width_limits[0] <= 1.0 <= self.width_limits[1]:
+            raise ValueError("width_limits must be (low, high) with 0 < low <= 1 <= high")
+        if self.width_frames < 1 or self.width_min_frames < 1 or self.width_min_points < 1:
+            raise ValueError("width_frames, width_min_frames and width_min_points must be >= 1")

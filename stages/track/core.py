@@ -4,11 +4,15 @@ Pure: numpy and OpenCV; no pxr, no printing. The USD edge (stages.track.usd) rea
 composed stage into `TrackInputs` and writes the result back.
 
 Per frame k, in order (the paper tracks frame to frame from the anchor A_1 on):
-1. Initial posture: Θ_fit(k) (the layer below) plus the previous frame's deviation from
-   Θ_fit, and the previous torso-centre correction (a walker's own style persists).
+1. Initial posture: the prior at the recognised pose, Θ_M(p(k) + δ) with the previous frame's
+   local phase offset δ (Θ_fit(k) itself when δ = 0), plus the previous frame's deviation from
+   it, and the previous torso-centre correction (a walker's own style persists).
 2. Image measurements on a crop around the walker: the grey frame blurred per level (coarse
    to fine) with gradients; the walker mask's signed distance and its contour points.
-3. Chain by chain — head+torso (with the torso centre u, v), then the front arm and front leg
+3. Hypotheses (search): the local phase δ on a grid, then each limb chain on a grid of its
+   proximal and middle joint angles, scored against the mask; the best is the starting pose,
+   and Θ_M(p(k) + δ) the prior mean of step 4.
+4. Chain by chain — head+torso (with the torso centre u, v), then the front arm and front leg
    together, then the back arm and back leg — Gauss-Newton (solver) on
    - brightness constancy (eqs. 21–26): each visible interior point's grey value against its
      template, the value it had when last seen (templates refresh wherever a point is visible,
@@ -19,17 +23,19 @@ Per frame k, in order (the paper tracks frame to frame from the anchor A_1 on):
      the mask's zero level set by its signed distance, and mask-contour points pulled to the
      nearest model outline point along its normal (a two-way chamfer, so a limb the model
      misses pulls the model out, and a model limb outside the mask is pulled in);
-   - priors: θ towards Θ_fit(k) (σ per joint), the deviation from Θ_fit towards the previous
-     frame's, the torso-centre correction towards 0 and towards the previous frame's;
+   - priors: θ towards the prior mean (σ per joint), the deviation from it towards the
+     previous frame's, the torso-centre correction towards 0 and towards the previous frame's;
    robust IRLS weights (Huber or Tukey), bounded steps, joint limits. `outer_passes` repeats
    the chain order so the torso sees the limbs' final pose.
-4. Templates of the visible interior points are refreshed from the final pose; the model
-   silhouette is rasterised (closed form, parts.part_signed_distance) for the frame's IoU with
-   the mask and the outline's RMS distance to it (the per-frame residual).
+5. Templates of the visible interior points are refreshed from the final pose; the model
+   silhouette is rasterised (raster) for the frame's IoU with the mask and the outline's RMS
+   distance to it (the per-frame residual); the parts' widths are measured against the mask
+   (shape) and the running width scales updated.
 After the pass, anchors and complement anchors are refined by the AR(1) prediction and SSD
 search of eq. 10 (anchors).
 
-Frames without a usable mask are not measured: they carry Θ_fit plus the last deviation.
+Frames without a usable mask are not measured: they carry the prior plus the last deviation
+(both fading).
 
 numpy, not torch (DESIGN §2 names torch for recognize/track): a frame holds a few thousand
 sample points and the chain solves are sequential (front limbs before back limbs, frame after
@@ -41,17 +47,25 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 from schemas.body import Body
+from schemas.gait import GaitPrior
 from stages.track.anchors import search_anchors, silhouette_patch
 from stages.track.config import TrackConfig
 from stages.track.images import FrameMaps, crop_box, frame_maps, mask_box, sample
-from stages.track.manipulator import N_PARAMS, image_points, planar_chain, plane_from_image, project
+from stages.track.manipulator import (
+    N_PARAMS,
+    image_points,
+    planar_chain,
+    plane_jacobian,
+    plane_points,
+    project,
+)
 from stages.track.parts import (
     CHAIN_NAMES,
     PART_CHAIN,
@@ -63,7 +77,22 @@ from stages.track.parts import (
     part_shape,
     part_signed_distance,
 )
-from stages.track.solver import NormalEquations, bounded_update, robust_scale, robust_weights
+from stages.track.raster import iou as _iou
+from stages.track.raster import rasterise
+from stages.track.search import limb_search, phase_search
+from stages.track.shape import (
+    WidthEstimator,
+    flank_sides,
+    scale_samples,
+    scale_shape,
+    width_residuals,
+)
+from stages.track.solver import (
+    NormalEquations,
+    bounded_update,
+    robust_scale,
+    robust_weights,
+)
 
 CHAIN_INDEX = {name: i for i, name in enumerate(CHAIN_NAMES)}
 
@@ -82,6 +111,9 @@ class TrackInputs:
         image_size: (w, h) processing raster.
         period_frames: gait period (frames), 0 when unknown.
         anchors, complement_anchors: the layer below's anchor frames.
+        pose: (N,) the layer below's gait pose p(k) in cycles, or None; with `prior`, when
+            Θ_fit(k) = Θ_M(p(k)) (recognize's layer), the local phase search is possible.
+        prior: the deterministic gait model Θ_M(p), or None.
     """
 
     homographies: np.ndarray
@@ -93,6 +125,8 @@ class TrackInputs:
     period_frames: float = 0.0
     anchors: tuple[int, ...] = ()
     complement_anchors: tuple[int, ...] = ()
+    pose: np.ndarray | None = None
+    prior: GaitPrior | None = None
 
     @property
     def frame_count(self) -> int:
@@ -110,10 +144,12 @@ class TrackResult:
         residual_px: (N,) RMS distance of the model's silhouette outline to the mask contour,
             pixels (NaN where not tracked).
         iou: (N,) model silhouette vs mask IoU (NaN where not tracked).
-        iou_initial: (N,) the same for Θ_fit on the uncorrected root track.
+        iou_initial: (N,) the same for Θ_fit on the uncorrected root track, unscaled widths.
         brightness_rms: (N,) RMS brightness-constancy residual (grey, 0..1) of the visible
             interior points at the final pose (NaN where none).
         anchors, complement_anchors: refined anchor frames.
+        width_scales: (12,) each part's in-plane width over the body model's (shape).
+        phase_offset: (N,) the local phase offset δ(k) of the prior mean, cycles.
         notes: remarks for run.json.
     """
 
@@ -126,6 +162,8 @@ class TrackResult:
     brightness_rms: np.ndarray
     anchors: list[int]
     complement_anchors: list[int]
+    width_scales: np.ndarray = field(default_factory=lambda: np.ones(12))
+    phase_offset: np.ndarray | None = None
     notes: tuple[str, ...] = field(default=())
 
 
@@ -134,7 +172,11 @@ class TrackResult:
 
 @dataclass(frozen=True)
 class TrackModel:
-    """Per-shot constants: the body, its sample points, chain stages, priors and limits."""
+    """Per-shot constants: the body, its sample points, chain stages, priors and limits.
+
+    `shape`, `interior`, `outline` and `search_points` are at the current width scales
+    (`with_widths`); the `base_*` ones are the body model's.
+    """
 
     body: Body
     shape: PartShape
@@ -148,6 +190,26 @@ class TrackModel:
     prior_sigma: np.ndarray  # (14,) u, v then joints
     step_limit: np.ndarray
     px_per_m: float
+    search_points: PartSamples
+    base_shape: PartShape
+    base_interior: PartSamples
+    base_outline: PartSamples
+    base_search: PartSamples
+    flank: np.ndarray  # (S_o,) outline point on a part's flank (shape.flank_sides)
+    side: np.ndarray  # (S_o,) ±1 its side of the axis
+    widths: np.ndarray  # (12,) the current width scales
+
+    def with_widths(self, scales: np.ndarray) -> TrackModel:
+        """This model with the parts' in-plane widths at `scales` (12,) of the body model's."""
+        s = np.asarray(scales, dtype=np.float64)
+        return replace(
+            self,
+            shape=scale_shape(self.base_shape, s),
+            interior=scale_samples(self.base_interior, self.base_shape, s),
+            outline=scale_samples(self.base_outline, self.base_shape, s),
+            search_points=scale_samples(self.base_search, self.base_shape, s),
+            widths=s.copy(),
+        )
 
 
 def _chain_params(chain: int) -> np.ndarray:
@@ -164,6 +226,7 @@ def build_model(body: Body, near_side: int, px_per_m: float, cfg: TrackConfig) -
     spacing = cfg.sample_spacing_px / px_per_m
     interior = interior_samples(shape, spacing, cfg.interior_margin_px / px_per_m)
     outline = outline_samples(shape, spacing)
+    search_pts = interior_samples(shape, cfg.search_spacing_px / px_per_m, 0.0)
     z = chain_lateral_offsets(body)[PART_CHAIN] * near_side
     side = "r" if near_side > 0 else "l"
     other = "l" if side == "r" else "r"
@@ -178,18 +241,23 @@ def build_model(body: Body, near_side: int, px_per_m: float, cfg: TrackConfig) -
     upper = np.concatenate([[np.inf, np.inf], lim[:, 1]])
     sigma = np.concatenate([[cfg.root_sigma_m] * 2, np.radians(cfg.prior_sigma_deg)])
     step = np.concatenate([[0.05, 0.05], np.full(12, math.radians(cfg.step_limit_deg))])
-    return TrackModel(body, shape, interior, outline, z, stages, stage_chains, lower, upper, sigma, step, px_per_m)
+    flank, side_sign = flank_sides(shape, outline)
+    return TrackModel(body, shape, interior, outline, z, stages, stage_chains, lower, upper, sigma, step, px_per_m,
+                      search_pts, shape, interior, outline, search_pts, flank, side_sign, np.ones(12))
 
 
 def to_local(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x: np.ndarray) -> np.ndarray:
     """(S, 12, 2) pixels x (S, 2) in every part's joint-local frame (through its chain plane)."""
     joints, phi = planar_chain(q, model.body)
-    planes = plane_from_image(h_parts[[np.flatnonzero(PART_CHAIN == c)[0] for c in range(5)]], x)  # (5, S, 2)
-    p = planes[PART_CHAIN]  # (12, S, 2)
-    rel = p - joints[:, None, :]
-    c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
-    loc = np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], axis=-1)
-    return np.moveaxis(loc, 0, 1)
+    return np.stack([_part_local(np.linalg.inv(h_parts[j]), joints[j], phi[j], x) for j in range(12)], axis=1)
+
+
+def _part_local(h_inv: np.ndarray, joint: np.ndarray, phi: float, x: np.ndarray) -> np.ndarray:
+    """(S, 2) pixels x (S, 2) in one part's joint-local frame (plane through h_inv, then rotated)."""
+    ph = x @ h_inv[:, :2].T + h_inv[:, 2]
+    p = ph[:, :2] / ph[:, 2:3] - joint
+    c, s = math.cos(phi), math.sin(phi)
+    return np.stack([c * p[:, 0] + s * p[:, 1], -s * p[:, 0] + c * p[:, 1]], axis=1)
 
 
 def signed_distance_px(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -197,29 +265,15 @@ def signed_distance_px(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x:
     return part_signed_distance(model.shape, to_local(model, q, h_parts, x)) * model.px_per_m
 
 
-def rasterise(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, box: tuple[int, int, int, int],
-              supersample: int = 4) -> np.ndarray:
-    """(h, w) bool model silhouette over the crop `box`: pixels at least half covered.
-
-    Every part's projected outline polygon (the outline samples run round each part in order)
-    is scan-converted with sub-pixel vertices on a `supersample`× finer grid and area-averaged.
-    """
-    x0, y0, x1, y1 = box
-    x, _ = image_points(q, model.body, model.outline.points, model.outline.part, h_parts, jacobian=False)
-    ss = int(supersample)
-    fine = np.zeros(((y1 - y0) * ss, (x1 - x0) * ss), np.uint8)
-    shift = 4
-    # walkcap pixel → fine cv2 grid (centres at integers), crop origin removed.
-    poly = np.rint(((x - np.array([x0, y0])) * ss - 0.5) * (1 << shift)).astype(np.int32)
-    for j in range(12):  # one call per part: a multi-polygon call fills overlaps even-odd
-        cv2.fillPoly(fine, [poly[model.outline.part == j]], 255, lineType=cv2.LINE_8, shift=shift)
-    cover = cv2.resize(fine, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
-    return cover >= 128
-
-
 def part_homographies(h_chains: np.ndarray) -> np.ndarray:
     """(12, 3, 3) each part's chain-plane homography from the (5, 3, 3) chain ones."""
     return h_chains[PART_CHAIN]
+
+
+def frame_px_per_m(h_torso: np.ndarray) -> float:
+    """The image scale at the torso centre of one frame (pixels per metre of the torso plane)."""
+    _, d = project(h_torso[None], np.zeros((1, 2)))
+    return float(np.sqrt(abs(np.linalg.det(d[0]))))
 
 
 # ---------------------------------------------------------------------------- one frame
@@ -235,26 +289,59 @@ class Templates:
 
 def _visibility(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x_int: np.ndarray, x_out: np.ndarray,
                 margin_px: float) -> tuple[np.ndarray, np.ndarray]:
-    """(visible interior points (S_i,), outline points on the union silhouette (S_o,))."""
-    sd_i = signed_distance_px(model, q, h_parts, x_int)
-    nearer = model.part_rank[None, :] > model.part_rank[model.interior.part][:, None] + 1e-9
-    vis = ~np.any(nearer & (sd_i < margin_px), axis=1)
-    return vis, _silhouette_boundary(model, q, h_parts, x_out)
+    """(visible interior points (S_i,), outline points on the union silhouette (S_o,)).
+
+    An interior point is hidden when it lies within `margin_px` of (or inside) a nearer part;
+    an outline point is off the union boundary when it lies more than ¼ px inside another part.
+    Each part is tested only against the points in its image bounding box (plus a margin that
+    covers the distance's metre-to-pixel conversion at any zoom): the same answer as testing
+    every point against every part, for a fraction of the work.
+    """
+    joints, phi = planar_chain(q, model.body)
+    h_inv = np.linalg.inv(h_parts)
+    part_i, part_o = model.interior.part, model.outline.part
+    rank_i = model.part_rank[part_i]
+    vis = np.ones(len(x_int), dtype=bool)
+    boundary = np.ones(len(x_out), dtype=bool)
+    pad = 3.0 * margin_px + 2.0
+    for j in range(12):
+        own = x_out[part_o == j]
+        lo, hi = own.min(axis=0) - pad, own.max(axis=0) + pad
+        idx = np.flatnonzero((rank_i < model.part_rank[j] - 1e-9) & np.all((x_int >= lo) & (x_int <= hi), axis=1))
+        if len(idx):
+            sd = part_signed_distance(model.shape, _part_local(h_inv[j], joints[j], phi[j], x_int[idx])[:, None],
+                                      np.array([j]))[:, 0] * model.px_per_m
+            vis[idx[sd < margin_px]] = False
+        idx = np.flatnonzero((part_o != j) & np.all((x_out >= lo) & (x_out <= hi), axis=1))
+        if len(idx):
+            sd = part_signed_distance(model.shape, _part_local(h_inv[j], joints[j], phi[j], x_out[idx])[:, None],
+                                      np.array([j]))[:, 0] * model.px_per_m
+            boundary[idx[sd < -0.25]] = False
+    return vis, boundary
 
 
-def _silhouette_boundary(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x_out: np.ndarray) -> np.ndarray:
-    """(S_o,) outline points on the union silhouette: inside no other part."""
-    sd_o = signed_distance_px(model, q, h_parts, x_out)
-    sd_o[np.arange(len(x_out)), model.outline.part] = np.inf
-    return ~np.any(sd_o < -0.25, axis=1)
+def _outline_geometry(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, sel: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixels (S, 2), ∂x/∂q (S, 2, 14) and outward image normals (S, 2) of outline points `sel`.
+
+    The normal is the part-local normal carried through the part's rotation and the plane's
+    homography Jacobian (a first-order push of the point along its normal).
+    """
+    local, part = model.outline.points[sel], model.outline.part[sel]
+    p, joints, phi = plane_points(q, model.body, local, part)
+    x, dxdp = project(h_parts[part], p)
+    c, s = np.cos(phi[part]), np.sin(phi[part])
+    nl = model.outline.normal[sel]
+    n_plane = np.stack([c * nl[:, 0] - s * nl[:, 1], s * nl[:, 0] + c * nl[:, 1]], axis=1)
+    n = np.einsum("sab,sb->sa", dxdp, n_plane)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    jac = np.einsum("sab,sbq->saq", dxdp, plane_jacobian(p, joints, part))
+    return x, jac, n
 
 
-def _image_normals(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x_out: np.ndarray) -> np.ndarray:
-    eps = 1e-3
-    x_eps, _ = image_points(q, model.body, model.outline.points + eps * model.outline.normal, model.outline.part,
-                            h_parts, jacobian=False)
-    n = x_eps - x_out
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+def _project_rows(grad: np.ndarray, jac: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """(S, len(idx)) rows gᵀ · ∂x/∂q[:, :, idx] for image-space vectors grad (S, 2)."""
+    return grad[:, 0:1] * jac[:, 0, idx] + grad[:, 1:2] * jac[:, 1, idx]
 
 
 def track_frame(
@@ -267,8 +354,15 @@ def track_frame(
     h_parts: np.ndarray,
     templates: Templates | None,
     cfg: TrackConfig,
+    after_torso: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray:
-    """Refine q (14,) for one frame (all chain stages, coarse to fine). Pure; returns new q."""
+    """Refine q (14,) for one frame (all chain stages, coarse to fine). Pure; returns new q.
+
+    `mu` (12,) is the prior mean of the joint angles; `prev_dev` the previous frame's deviation
+    from its prior mean, `prev_root` its torso-centre correction (None: no temporal prior).
+    `after_torso(q) -> q`, when given, runs once after the first head+torso solve (coarsest
+    level, first pass): the limb search, once the torso and root sit where the mask is.
+    """
     q = np.array(q0, dtype=np.float64)
     sigma_s = cfg.silhouette_scale_px
     w_sil = math.sqrt(cfg.silhouette_weight)
@@ -278,81 +372,86 @@ def track_frame(
     chain_i, chain_o = PART_CHAIN[part_i], PART_CHAIN[part_o]
     use_int = templates is not None and templates.valid.any() and cfg.brightness_weight > 0
     use_sil = maps.sdf is not None and cfg.silhouette_weight > 0
+    has_contour = use_sil and len(maps.contour) > 0
     for level in reversed(range(cfg.levels)):
         inten = maps.intensity[level]
         sigma_i = None
         for _ in range(cfg.outer_passes):
-            # Visibility (which interior points are hidden, which outline points are on the union
-            # silhouette) changes slowly with the pose: once per pass over the chains.
-            x_out, _ = image_points(q, model.body, model.outline.points, part_o, h_parts, jacobian=False)
-            x_int0, _ = image_points(q, model.body, model.interior.points, part_i, h_parts, jacobian=False)
-            vis, boundary = _visibility(model, q, h_parts, x_int0, x_out, cfg.occlusion_margin_px)
-            cand = np.flatnonzero(boundary)
-            pairing = use_sil and len(maps.contour) > 0 and len(cand) > 0
-            for n_stage, (active, chains) in enumerate(zip(model.stages, model.stage_chains)):
+            for active, chains in zip(model.stages, model.stage_chains):
+                # Visibility (which interior points are hidden, which outline points are on the
+                # union silhouette) changes slowly with the pose: once per chain stage, after the
+                # previous chains moved.
+                x_out, _ = image_points(q, model.body, model.outline.points, part_o, h_parts, jacobian=False)
+                x_int0, _ = image_points(q, model.body, model.interior.points, part_i, h_parts, jacobian=False)
+                vis, boundary = _visibility(model, q, h_parts, x_int0, x_out, cfg.occlusion_margin_px)
+                cand = np.flatnonzero(boundary)
+                pairing = has_contour and len(cand) > 0
                 idx = np.flatnonzero(active)
                 sel_i = np.isin(chain_i, chains)
-                sel_o_chain = np.isin(chain_o, chains)
-                if n_stage:  # the union silhouette after the previous chains moved
-                    x_out, _ = image_points(q, model.body, model.outline.points, part_o, h_parts, jacobian=False)
-                    x_int0, _ = image_points(q, model.body, model.interior.points, part_i, h_parts, jacobian=False)
-                    vis, boundary = _visibility(model, q, h_parts, x_int0, x_out, cfg.occlusion_margin_px)
-                    cand = np.flatnonzero(boundary)
-                    pairing = use_sil and len(maps.contour) > 0 and len(cand) > 0
-                for it in range(cfg.iterations):
+                act_o = np.flatnonzero(np.isin(chain_o, chains))  # the outline points that move
+                pos_o = np.full(len(part_o), -1)
+                pos_o[act_o] = np.arange(len(act_o))
+                on_bnd = boundary[act_o]
+                m_int = sel_i & vis & templates.valid if use_int else None
+                moves_all = bool(active[2])  # the torso angle (and the root) carry every chain
+                joints_p = idx[idx >= 2]
+                roots_p = idx[idx < 2]
+                for _ in range(cfg.iterations):
                     ne = NormalEquations(len(idx))
-                    x_out, j_out = image_points(q, model.body, model.outline.points, part_o, h_parts)
-                    normals = _image_normals(model, q, h_parts, x_out)
+                    x_act, j_act, n_act = _outline_geometry(model, q, h_parts, act_o)
                     if pairing:
                         # Correspondences (mask contour → nearest silhouette outline point),
-                        # renewed every iteration (ICP), point-to-line residuals.
+                        # renewed every iteration (ICP), point-to-line residuals. The other
+                        # chains' outline points move only when the torso does (they hang on it).
+                        if moves_all:
+                            x_out, _ = image_points(q, model.body, model.outline.points, part_o, h_parts, jacobian=False)
+                        x_out[act_o] = x_act
                         dist, nn = cKDTree(x_out[cand]).query(maps.contour)
                         s_idx = cand[nn]
-                        pair = (dist <= cfg.max_contour_px) & sel_o_chain[s_idx]
-                    if use_int:
-                        m = sel_i & vis & templates.valid
-                        if m.any():
-                            x_i, j_i = image_points(q, model.body, model.interior.points[m], part_i[m], h_parts)
-                            v, ok = sample(inten, x_i, maps.origin)
-                            r = v[0] - templates.value[level, m]
-                            if sigma_i is None:
-                                sigma_i = robust_scale(r[ok], 0.02)
-                            r = r / sigma_i
-                            jac = np.einsum("sa,saq->sq", v[1:].T, j_i)[:, idx] / sigma_i
-                            wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c) * ok
-                            ne.add(w_int * jac, w_int * r, wt)
+                        pair = (dist <= cfg.max_contour_px) & (pos_o[s_idx] >= 0)
+                    if use_int and m_int.any():
+                        x_i, j_i = image_points(q, model.body, model.interior.points[m_int], part_i[m_int], h_parts)
+                        v, ok = sample(inten, x_i, maps.origin)
+                        r = v[0] - templates.value[level, m_int]
+                        if sigma_i is None:
+                            sigma_i = robust_scale(r[ok], 0.02)
+                        r = r / sigma_i
+                        jac = _project_rows(v[1:].T, j_i, idx) / sigma_i
+                        wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c) * ok
+                        ne.add(w_int * jac, w_int * r, wt)
                     if use_sil:
-                        m = sel_o_chain & boundary
-                        if m.any():
-                            v, ok = sample(maps.sdf, x_out[m], maps.origin)
+                        if on_bnd.any():
+                            v, ok = sample(maps.sdf, x_act[on_bnd], maps.origin)
                             r = v[0] / sigma_s
-                            jac = np.einsum("sa,saq->sq", v[1:].T, j_out[m])[:, idx] / sigma_s
+                            jac = _project_rows(v[1:].T, j_act[on_bnd], idx) / sigma_s
                             wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c) * ok
                             ne.add(w_sil * jac, w_sil * r, wt)
                         if pairing and pair.any():
-                            s_k = s_idx[pair]
-                            nrm = normals[s_k]
-                            r = np.sum(nrm * (x_out[s_k] - maps.contour[pair]), axis=1) / sigma_s
-                            jac = np.einsum("sa,saq->sq", nrm, j_out[s_k])[:, idx] / sigma_s
+                            s_k = pos_o[s_idx[pair]]
+                            nrm = n_act[s_k]
+                            r = np.sum(nrm * (x_act[s_k] - maps.contour[pair]), axis=1) / sigma_s
+                            jac = _project_rows(nrm, j_act[s_k], idx) / sigma_s
                             wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c)
                             ne.add(w_sil * jac, w_sil * r, wt)
                     # Priors on the active parameters (paper eq. 3: the stochastic posture model).
-                    joints = idx[idx >= 2]
-                    if len(joints):
-                        ne.add_prior(np.searchsorted(idx, joints), q[joints] - mu[joints - 2], model.prior_sigma[joints])
+                    if len(joints_p):
+                        at = np.searchsorted(idx, joints_p)
+                        ne.add_prior(at, q[joints_p] - mu[joints_p - 2], model.prior_sigma[joints_p])
                         if prev_dev is not None:
-                            ne.add_prior(np.searchsorted(idx, joints), q[joints] - mu[joints - 2] - prev_dev[joints - 2],
-                                         np.full(len(joints), smooth))
-                    roots = idx[idx < 2]
-                    if len(roots):
-                        ne.add_prior(np.searchsorted(idx, roots), q[roots], model.prior_sigma[roots])
+                            ne.add_prior(at, q[joints_p] - mu[joints_p - 2] - prev_dev[joints_p - 2],
+                                         np.full(len(joints_p), smooth))
+                    if len(roots_p):
+                        at = np.searchsorted(idx, roots_p)
+                        ne.add_prior(at, q[roots_p], model.prior_sigma[roots_p])
                         if prev_root is not None:
-                            ne.add_prior(np.searchsorted(idx, roots), q[roots] - prev_root[roots],
-                                         np.full(len(roots), cfg.root_smooth_m))
+                            ne.add_prior(at, q[roots_p] - prev_root[roots_p], np.full(len(roots_p), cfg.root_smooth_m))
                     dq = ne.step()
                     q = bounded_update(q, dq, active, model.step_limit, model.lower, model.upper)
                     if np.max(np.abs(dq)) < 1e-4:
                         break
+                if after_torso is not None:
+                    q = after_torso(q)
+                    after_torso = None
     return q
 
 
@@ -370,16 +469,16 @@ def _touches_border(mask: np.ndarray, width: int) -> bool:
     return bool(mask[:w].any() or mask[-w:].any() or mask[:, :w].any() or mask[:, -w:].any())
 
 
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    union = np.logical_or(a, b).sum()
-    return float(np.logical_and(a, b).sum() / union) if union else float("nan")
-
-
 def median_px_per_m(inputs: TrackInputs) -> float:
     """The walker's median image scale over the shot (pixels per metre, torso plane)."""
     h = inputs.homographies[:, 0]
     _, d = project(h, np.zeros((len(h), 2)))  # ∂x/∂P at the torso centre, (N, 2, 2)
     return float(np.median(np.sqrt(np.abs(np.linalg.det(d)))))
+
+
+def _phase_grid(cfg: TrackConfig) -> np.ndarray:
+    n = round(cfg.phase_search_range / cfg.phase_search_step)
+    return np.arange(-n, n + 1) * cfg.phase_search_step
 
 
 def track(
@@ -402,9 +501,15 @@ def track(
     n = inputs.frame_count
     body = inputs.body
     px_per_m = median_px_per_m(inputs)
-    model = build_model(body, inputs.near_side, px_per_m, cfg)
+    base = build_model(body, inputs.near_side, px_per_m, cfg)
+    model = base
+    widths = WidthEstimator(base.base_shape.radius.mean(axis=1), cfg.width_limits, cfg.width_frames,
+                            cfg.width_min_frames)
+    phased = cfg.search_phase and inputs.pose is not None and inputs.prior is not None
+    deltas = _phase_grid(cfg)
     theta = np.array(inputs.theta_fit, dtype=np.float64)
     root = np.zeros((n, 2))
+    phase = np.zeros(n)
     tracked = np.zeros(n, dtype=bool)
     residual = np.full(n, np.nan)
     iou = np.full(n, np.nan)
@@ -415,15 +520,17 @@ def track(
     prev_dev: np.ndarray | None = None
     prev_root: np.ndarray | None = None
     dev = np.zeros(12)
+    delta = 0.0
     it_m = iter(masks) if masks is not None else None
-    margin = int(math.ceil(cfg.max_contour_px)) + 4
+    margin = math.ceil(cfg.max_contour_px) + 4
     anchor_set = set(inputs.anchors) | set(inputs.complement_anchors)
     k = 0
     for frame in frames:
         if k >= n:
             break
         mask = next(it_m, None) if it_m is not None else None
-        mu = inputs.theta_fit[k]
+        fit = inputs.theta_fit[k]
+        mu = inputs.prior.theta(np.array(inputs.pose[k] + delta)) if phased and delta else fit
         h_parts = part_homographies(inputs.homographies[k])
         q0 = np.concatenate([root[k - 1] if k else np.zeros(2), mu + dev])
         q0[2:] = np.clip(q0[2:], model.lower[2:], model.upper[2:])
@@ -442,9 +549,25 @@ def track(
         if mask is not None and mask.any():
             patches[k] = silhouette_patch(mask, inputs.homographies[k, 0], body.height_m, cfg.anchor_patch_px)
         if measurable:
+            mc = mask[box[1]:box[3], box[0]:box[2]]
+            if phased:
+                pen = cfg.phase_weight * ((deltas / cfg.phase_sigma) ** 2 + ((deltas - delta) / cfg.phase_smooth_sigma) ** 2)
+                thetas = inputs.prior.theta(inputs.pose[k] + deltas)
+                best = phase_search(model, q0, dev, thetas, pen, mc, box, h_parts)
+                delta, mu = float(deltas[best]), thetas[best]
+                q0[2:] = np.clip(mu + dev, model.lower[2:], model.upper[2:])
             grey = _grey(frame)
             maps = frame_maps(grey, mask, box, cfg.levels, cfg.contour_points)
-            q = track_frame(model, q0, mu, prev_dev, prev_root, maps, h_parts, templates, cfg)
+            search = None
+            if cfg.search_limbs:
+                # Before the refinement (a limb lost inside the torso) and again once the torso
+                # and root have been fitted (at the shot's start the recognised pose can be far
+                # off, and limbs placed against a misplaced torso go astray).
+                q0 = limb_search(model, q0, mu, mc, box, h_parts, cfg)
+
+                def search(q, model=model, mu=mu, mc=mc, box=box, h_parts=h_parts):
+                    return limb_search(model, q, mu, mc, box, h_parts, cfg)
+            q = track_frame(model, q0, mu, prev_dev, prev_root, maps, h_parts, templates, cfg, search)
             # Templates: every interior point visible at the final pose takes this frame's value.
             x_int, _ = image_points(q, body, model.interior.points, model.interior.part, h_parts, jacobian=False)
             x_fin, _ = image_points(q, body, model.outline.points, model.outline.part, h_parts, jacobian=False)
@@ -461,22 +584,33 @@ def track(
                 else ok & ~templates.valid
             templates.value[:, renew] = values[:, renew]
             templates.valid |= renew
-            mc = mask[box[1]:box[3], box[0]:box[2]]
             iou[k] = _iou(rasterise(model, q, h_parts, box), mc)
-            iou0[k] = _iou(rasterise(model, np.concatenate([[0.0, 0.0], mu]), h_parts, box), mc)
-            d, okd = sample(maps.sdf, x_fin[boundary], maps.origin)
-            residual[k] = float(np.sqrt(np.mean(d[0, okd] ** 2))) if okd.any() else np.nan
+            iou0[k] = _iou(rasterise(base, np.concatenate([[0.0, 0.0], fit]), h_parts, box), mc)
+            d, okd = sample(maps.sdf, x_fin, maps.origin)
+            on = boundary & okd
+            residual[k] = float(np.sqrt(np.mean(d[0, on] ** 2))) if on.any() else np.nan
+            if cfg.estimate_widths and not widths.done:
+                res_m = width_residuals(d[0], model.outline.part, on & model.flank, model.side,
+                                        frame_px_per_m(inputs.homographies[k, 0]), cfg.width_min_points)
+                if widths.add(res_m, model.widths):
+                    scales = widths.scales()
+                    if np.any(scales != model.widths):
+                        model = base.with_widths(scales)
             theta[k] = q[2:]
             root[k] = q[:2]
+            phase[k] = delta
             dev = q[2:] - mu
             prev_dev, prev_root = dev, q[:2].copy()
             tracked[k] = True
         else:
-            # Not measured: the deviation from Θ_fit fades towards the prior (a plausible walker
-            # through occlusions, not the last measurement frozen).
+            # Not measured: the deviation from the prior and the local phase offset fade (a
+            # plausible walker through occlusions, not the last measurement frozen).
             dev = dev * cfg.carry_decay
+            delta = delta * cfg.carry_decay
+            mu = inputs.prior.theta(np.array(inputs.pose[k] + delta)) if phased and delta else fit
             theta[k] = np.clip(mu + dev, model.lower[2:], model.upper[2:])
             root[k] = root[k - 1] if k else 0.0
+            phase[k] = delta
         k += 1
         if progress is not None:
             progress(k, n)
@@ -492,7 +626,8 @@ def track(
             comps = search_anchors(patches, comps[0], inputs.period_frames, cfg.alpha0_frames)
     if not tracked.any():
         notes.append("no frame had a usable walker mask: the posture below was kept (plus nothing)")
-    return TrackResult(theta, root, tracked, residual, iou, iou0, bright, anchors, comps, tuple(notes))
+    return TrackResult(theta, root, tracked, residual, iou, iou0, bright, anchors, comps,
+                       model.widths.copy(), phase, tuple(notes))
 
 
 __all__ = [
@@ -500,6 +635,7 @@ __all__ = [
     "TrackModel",
     "TrackResult",
     "build_model",
+    "frame_px_per_m",
     "median_px_per_m",
     "rasterise",
     "signed_distance_px",

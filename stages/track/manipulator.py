@@ -161,6 +161,39 @@ def image_points(
     return x, np.einsum("sab,sbq->saq", dxdp, plane_jacobian(p, joints, part))
 
 
+def planar_chain_batch(qs: np.ndarray, body: Body) -> tuple[np.ndarray, np.ndarray]:
+    """`planar_chain` for a batch of parameter vectors qs (C, 14): joints (C, 12, 2), φ (C, 12)."""
+    qs = np.asarray(qs, dtype=np.float64)
+    theta = qs[:, 2:]
+    offsets = body.rest_offsets[:, :2]
+    c_n = len(qs)
+    phi = np.empty((c_n, 12))
+    pos = np.empty((c_n, 12, 2))
+    for j, parent in enumerate(PARENTS):
+        if parent < 0:
+            pos[:, j] = qs[:, :2]
+            phi[:, j] = theta[:, j] + REST_Z_ANGLES[j]
+            continue
+        c, s = np.cos(phi[:, parent]), np.sin(phi[:, parent])
+        ox, oy = offsets[j]
+        pos[:, j, 0] = pos[:, parent, 0] + c * ox - s * oy
+        pos[:, j, 1] = pos[:, parent, 1] + s * ox + c * oy
+        phi[:, j] = phi[:, parent] + theta[:, j] + REST_Z_ANGLES[j]
+    return pos, phi
+
+
+def image_points_batch(qs: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray, h_parts: np.ndarray) -> np.ndarray:
+    """(C, S, 2) pixels of part-local points (S, 2) under each of the poses qs (C, 14) (no Jacobian)."""
+    joints, phi = planar_chain_batch(qs, body)
+    c, s = np.cos(phi[:, part]), np.sin(phi[:, part])  # (C, S)
+    lx, ly = local[:, 0], local[:, 1]
+    px = joints[:, part, 0] + c * lx - s * ly
+    py = joints[:, part, 1] + s * lx + c * ly
+    h = h_parts[part]  # (S, 3, 3)
+    hx = h[None, :, :, 0] * px[..., None] + h[None, :, :, 1] * py[..., None] + h[None, :, :, 2]
+    return hx[..., :2] / hx[..., 2:3]
+
+
 def plane_from_image(h: np.ndarray, x: np.ndarray) -> np.ndarray:
     """(C, S, 2) plane coordinates of pixels x (S, 2) in each plane of h (C, 3, 3)."""
     hinv = np.linalg.inv(h)
@@ -175,7 +208,9 @@ __all__ = [
     "ROOT_PARAMS",
     "chain_homographies",
     "image_points",
+    "image_points_batch",
     "planar_chain",
+    "planar_chain_batch",
     "plane_from_image",
     "plane_jacobian",
     "plane_points",

@@ -82,23 +82,26 @@ def half_width(shape: PartShape, t: np.ndarray, parts: np.ndarray | None = None)
     return np.where(t < 0, cap0, np.where(t > length, cap1, cone))
 
 
-def part_signed_distance(shape: PartShape, local: np.ndarray) -> np.ndarray:
+def part_signed_distance(shape: PartShape, local: np.ndarray, parts: np.ndarray | None = None) -> np.ndarray:
     """Approximate signed distance (metres, negative inside) of points to each part's outline.
 
     Args:
-        local: (..., 12, 2) each point in each part's joint-local frame.
+        local: (..., P, 2) each point in each part's joint-local frame, P = 12 (or len(parts)).
+        parts: the parts of the last-but-one axis (default all 12, joint order).
 
     Returns:
-        (..., 12): |r| − a(t) across the axis, and beyond the caps the distance past the pole
+        (..., P): |r| − a(t) across the axis, and beyond the caps the distance past the pole
         (exact on the flanks, an upper bound near the caps: good enough for visibility).
     """
-    rel = local - shape.start
-    d = shape.direction
+    idx = np.arange(12) if parts is None else np.asarray(parts)
+    rel = local - shape.start[idx]
+    d = shape.direction[idx]
     t = np.sum(rel * d, axis=-1)
     r = rel[..., 0] * d[:, 1] - rel[..., 1] * d[:, 0]
-    a = half_width(shape, t)
+    a = half_width(shape, t, idx)
     across = np.abs(r) - a
-    beyond = np.maximum(-shape.caps[:, 0] - t, t - shape.length - shape.caps[:, 1])
+    c0, c1, length = shape.caps[idx, 0], shape.caps[idx, 1], shape.length[idx]
+    beyond = np.maximum(-c0 - t, t - length - c1)
     return np.where(beyond > 0, np.hypot(beyond, np.maximum(np.abs(r) - a, 0.0)), np.maximum(across, np.minimum(beyond, 0.0)))
 
 

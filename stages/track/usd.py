@@ -5,9 +5,14 @@ Reads (from the layers below: recognize over preprocess over model, or over a tr
 - the SkelAnimation: the torso's translation and heading (the root track, taken to world space
   through the Skeleton's transform) and every joint's in-plane angle, Θ_fit(k) (recognize's
   posture: rest ⊗ Rz(θ_j) per joint, Ry(heading) ⊗ Rz(θ_0) at the root);
-- WalkcapGaitAPI: heightM, periodFrames, anchors and complement anchors.
+- WalkcapGaitAPI: heightM, periodFrames, pose p(k), anchors and complement anchors; the gait
+  prior (schemas.gait) gives Θ_M(p) for the local phase search when Θ_fit = Θ_M(p(k)).
 
 Writes (into the stage's edit target, this stage's own layer):
+- /Shot/Walker/Geom/<part>: when the measured part widths differ from the body model's
+  (stages.track.shape), each part mesh's points (bind pose, skeleton space) and extent,
+  rebuilt from the model's part spec with the in-plane semi-axis scaled (topology and `st`
+  are the model layer's, untouched), and the SkelRoot's per-frame extent over them;
 - /Shot/Walker/Skel/Anim: Θ_D(k), the tracked posture, on the root track moved by the
   torso-centre correction; translations, rotations and scales at every frame
   (pipeline.usd.walker.author_walker_animation, as recognize authors Θ_fit);
@@ -21,24 +26,42 @@ This module is the only one in the stage that imports pxr.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-from pxr import Sdf, Usd
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
 from pipeline.usd.camera import read_camera
 from pipeline.usd.shot_info import author_gait, read_gait, read_resolution
-from pipeline.usd.walker import author_walker_animation, read_motion, root_track_world
-from schemas.body import DEFAULT_HEIGHT_M, REST_Z_ANGLES, Body
-from schemas.kinematics import quat_about_y, quat_multiply, quat_to_matrix, root_heading, sagittal_to_local_rotations
+from pipeline.usd.walker import (
+    author_walker_animation,
+    bind_matrices,
+    read_motion,
+    root_track_world,
+)
+from schemas.body import DEFAULT_HEIGHT_M, JOINT_NAMES, REST_Z_ANGLES, Body, PartSpec
+from schemas.gait import load_gait_prior
+from schemas.geometry import PartMesh, part_mesh, transform_points
+from schemas.kinematics import (
+    local_to_world_matrices,
+    quat_about_y,
+    quat_multiply,
+    quat_to_matrix,
+    root_heading,
+    sagittal_to_local_rotations,
+)
 from schemas.motion import Motion
 from stages.track.core import TrackInputs, TrackResult
 from stages.track.manipulator import chain_homographies
 from stages.track.parts import chain_lateral_offsets
 
 WORLD_UP = np.array([0.0, 1.0, 0.0])
+POSE_TOLERANCE_RAD = 1e-3
+"""Θ_fit must equal Θ_M(p(k)) within this (float32 quaternions round-trip to ~1e-6) for the
+layer below to count as recognize's, and the local phase search to run."""
+_EXTENT_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -86,6 +109,11 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], 
     heading = root_heading(motion.rotations[:, 0])
     theta = planar_angles(motion.rotations, heading)
     body = Body(float(gait.get("height_m") or DEFAULT_HEIGHT_M))
+    prior = load_gait_prior()
+    pose = np.asarray(gait.get("pose"), dtype=np.float64) if gait.get("pose") is not None else None
+    if pose is not None and (len(pose) != len(theta) or len(pose) == 0
+                             or np.max(np.abs(_wrap(prior.theta(pose) - theta))) > POSE_TOLERANCE_RAD):
+        pose = None  # the posture below is not the gait model's at p(k) (a truth layer, a remix)
     h = chain_homographies(camera, root, forward, chain_lateral_offsets(body), scale_xy)
     # Which side faces the camera: the median lateral position of the eye (the walker's right is
     # forward × up).
@@ -102,8 +130,52 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], 
         period_frames=float(gait.get("period_frames") or 0.0),
         anchors=tuple(gait.get("anchors") or ()),
         complement_anchors=tuple(gait.get("complement_anchors") or ()),
+        pose=pose,
+        prior=prior if pose is not None else None,
     )
     return TrackStageInputs(core, motion, to_world, heading, forward, float(stage.GetTimeCodesPerSecond()))
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def scaled_part_spec(spec: PartSpec, scale: float) -> PartSpec:
+    """`spec` with its in-plane semi-axis `a` (start and end) times `scale`; `b` and caps kept."""
+    (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
+    return replace(spec, start_radii=(a0 * scale, b0), end_radii=(a1 * scale, b1))
+
+
+def scaled_part_meshes(body: Body, scales: np.ndarray) -> list[PartMesh]:
+    """Every part's mesh (joint-local, joint order) at the width scales (12,)."""
+    return [part_mesh(scaled_part_spec(body.part(j), float(scales[j]))) for j in range(len(JOINT_NAMES))]
+
+
+def author_part_widths(stage: Usd.Stage, body: Body, motion: Motion, scales: np.ndarray, start_frame: int = 0) -> None:
+    """Override the part meshes' points and extents, and the SkelRoot's extent, at width `scales`.
+
+    The points are the bind-pose points in skeleton space, as the model layer authors them.
+    """
+    meshes = scaled_part_meshes(body, scales)
+    bind = bind_matrices(body)
+    for j, (name, mesh) in enumerate(zip(JOINT_NAMES, meshes)):
+        pts = transform_points(bind[j], mesh.points).astype(np.float32)
+        um = UsdGeom.Mesh(stage.OverridePrim(prims.part_mesh_path(name)))
+        um.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts))
+        um.CreateExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))]))
+    extent = UsdGeom.Boundable(stage.OverridePrim(prims.WALKER)).CreateExtentAttr()
+    for a in range(0, motion.frame_count, _EXTENT_CHUNK):  # a chunk at a time: memory flat in frames
+        b = min(a + _EXTENT_CHUNK, motion.frame_count)
+        world = local_to_world_matrices(motion.rotations[a:b], motion.translations[a:b])
+        lo = np.full((b - a, 3), np.inf)
+        hi = np.full((b - a, 3), -np.inf)
+        for j, mesh in enumerate(meshes):
+            p = np.einsum("tab,nb->tna", world[:, j, :3, :3], mesh.points) + world[:, j, None, :3, 3]
+            lo = np.minimum(lo, p.min(axis=1))
+            hi = np.maximum(hi, p.max(axis=1))
+        for k in range(a, b):
+            extent.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo[k - a])), Gf.Vec3f(*map(float, hi[k - a]))]),
+                       Usd.TimeCode(start_frame + k))
 
 
 def tracked_motion(inputs: TrackStageInputs, result: TrackResult) -> Motion:
@@ -126,7 +198,10 @@ def track_quality(result: TrackResult) -> float:
 
 def author_track_layer(stage: Usd.Stage, inputs: TrackStageInputs, result: TrackResult, start_frame: int = 0) -> None:
     """Author the tracked animation, anchors, fit quality and per-frame residuals."""
-    author_walker_animation(stage, tracked_motion(inputs, result), inputs.core.body, start_frame)
+    motion = tracked_motion(inputs, result)
+    author_walker_animation(stage, motion, inputs.core.body, start_frame)
+    if np.any(result.width_scales != 1.0):
+        author_part_widths(stage, inputs.core.body, motion, result.width_scales, start_frame)
     author_gait(
         stage,
         anchors=[start_frame + a for a in result.anchors],
@@ -142,5 +217,5 @@ def author_track_layer(stage: Usd.Stage, inputs: TrackStageInputs, result: Track
             attr.Set(round(float(values[k]), 6), Usd.TimeCode(start_frame + int(k)))
 
 
-__all__ = ["TrackStageInputs", "author_track_layer", "planar_angles", "read_inputs", "root_heading", "track_quality",
-           "tracked_motion"]
+__all__ = ["TrackStageInputs", "author_part_widths", "author_track_layer", "planar_angles", "read_inputs", "root_heading",
+           "scaled_part_meshes", "scaled_part_spec", "track_quality", "tracked_motion"]
