@@ -18,6 +18,7 @@ rasterised model silhouette all come from it, in closed form, with no meshes.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -48,11 +49,13 @@ class PartShape:
     radius: np.ndarray
     caps: np.ndarray
 
-    @property
+    # Cached: the visibility tests ask for them thousands of times a shot (the arrays are not
+    # meant to be changed in place).
+    @cached_property
     def length(self) -> np.ndarray:
         return np.linalg.norm(self.end - self.start, axis=1)
 
-    @property
+    @cached_property
     def direction(self) -> np.ndarray:
         return (self.end - self.start) / self.length[:, None]
 
