@@ -86,12 +86,20 @@ def test_tracking_beats_recognition_on_bvh_walks(case, shot_root, shared_data):
     before = errors(projected_joints(recognized), truth)
     after = errors(projected_joints(tracked), truth)
     print(f"\n{case_name(case)} recognize {before}\n{case_name(case)} track     {after}")
-    # Mean joint error (every joint, every frame) and the leg angles: clearly better.
-    assert after["mean_px"] < 0.8 * before["mean_px"]
+    # Mean joint error (every joint, every frame): at least 40 % lower than recognition's (the
+    # issue's bar); the median within its 1.5 % of the leg with room; the leg angles clearly
+    # better and within 3°, the upper arms within 3° (the issue allows 5°).
+    assert after["mean_px"] < 0.6 * before["mean_px"]
+    assert after["median_leg_pct"] <= 1.2
     assert after["thigh_deg"] < 0.6 * before["thigh_deg"]
     assert after["shank_deg"] < 0.6 * before["shank_deg"]
     assert after["thigh_deg"] <= 3.0 and after["shank_deg"] <= 3.0
-    assert after["upper_arm_deg"] < before["upper_arm_deg"]
+    assert after["upper_arm_deg"] < 0.6 * before["upper_arm_deg"] and after["upper_arm_deg"] <= 3.0
+    # The truth walker has the body model's widths: the measured ones stay near 1.
+    from stages.track.shape import WIDTH_GROUPS
+
+    widths = {g: outcome.quality[f"width_scale_{g}"] for g in WIDTH_GROUPS}
+    assert all(0.85 <= v <= 1.15 for v in widths.values()), widths
     # The silhouette agrees with the truth masks better than recognition's did.
     assert outcome.quality["iou_median"] > outcome.quality["iou_before_median"]
     assert outcome.quality["iou_median"] > 0.85
@@ -109,7 +117,7 @@ def test_track_layer_meets_the_contract(shot_root):
 
     shot = make_shot(shot_root, CASES[0], None)
     run_stage(shot)
-    outcome, tracked = run_track(shot)
+    _, tracked = run_track(shot)
     truth_stage = Usd.Stage.Open(str(shot / "truth.usda"))
     err = errors(projected_joints(tracked), projected_joints(truth_stage))
     assert err["median_leg_pct"] < 1.5
