@@ -293,30 +293,39 @@ def _visibility(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x_int: np
 
     An interior point is hidden when it lies within `margin_px` of (or inside) a nearer part;
     an outline point is off the union boundary when it lies more than ¼ px inside another part.
-    Each part is tested only against the points in its image bounding box (plus a margin that
-    covers the distance's metre-to-pixel conversion at any zoom): the same answer as testing
-    every point against every part, for a fraction of the work.
+    A point is tested only against the parts whose image bounding box (plus a margin that covers
+    the distance's metre-to-pixel conversion at any zoom) holds it: the same answer as testing
+    every point against every part, for a fraction of the work. All (point, part) pairs go
+    through one vectorised signed-distance evaluation.
     """
     joints, phi = planar_chain(q, model.body)
     h_inv = np.linalg.inv(h_parts)
     part_i, part_o = model.interior.part, model.outline.part
-    rank_i = model.part_rank[part_i]
-    vis = np.ones(len(x_int), dtype=bool)
-    boundary = np.ones(len(x_out), dtype=bool)
     pad = 3.0 * margin_px + 2.0
-    for j in range(12):
-        own = x_out[part_o == j]
-        lo, hi = own.min(axis=0) - pad, own.max(axis=0) + pad
-        idx = np.flatnonzero((rank_i < model.part_rank[j] - 1e-9) & np.all((x_int >= lo) & (x_int <= hi), axis=1))
-        if len(idx):
-            sd = part_signed_distance(model.shape, _part_local(h_inv[j], joints[j], phi[j], x_int[idx])[:, None],
-                                      np.array([j]))[:, 0] * model.px_per_m
-            vis[idx[sd < margin_px]] = False
-        idx = np.flatnonzero((part_o != j) & np.all((x_out >= lo) & (x_out <= hi), axis=1))
-        if len(idx):
-            sd = part_signed_distance(model.shape, _part_local(h_inv[j], joints[j], phi[j], x_out[idx])[:, None],
-                                      np.array([j]))[:, 0] * model.px_per_m
-            boundary[idx[sd < -0.25]] = False
+    lo = np.stack([x_out[part_o == j].min(axis=0) for j in range(12)]) - pad  # (12, 2)
+    hi = np.stack([x_out[part_o == j].max(axis=0) for j in range(12)]) + pad
+
+    def pairs(x: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        px, py = x[:, 0:1], x[:, 1:2]
+        inside = (px >= lo[:, 0]) & (px <= hi[:, 0]) & (py >= lo[:, 1]) & (py <= hi[:, 1]) & allowed
+        pt, pj = np.nonzero(inside)
+        if not len(pt):
+            return pt, pj, np.zeros(0)
+        hi_ = h_inv[pj]
+        ph = np.einsum("pab,pb->pa", hi_[:, :, :2], x[pt]) + hi_[:, :, 2]
+        rel = ph[:, :2] / ph[:, 2:3] - joints[pj]
+        c, s = np.cos(phi[pj]), np.sin(phi[pj])
+        local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
+        return pt, pj, part_signed_distance(model.shape, local[None], pj)[0] * model.px_per_m
+
+    nearer = model.part_rank[None, :] > model.part_rank[part_i][:, None] + 1e-9  # (S_i, 12)
+    pt, _, sd = pairs(x_int, nearer)
+    vis = np.ones(len(x_int), dtype=bool)
+    vis[pt[sd < margin_px]] = False
+    other = part_o[:, None] != np.arange(12)[None, :]
+    pt, _, sd = pairs(x_out, other)
+    boundary = np.ones(len(x_out), dtype=bool)
+    boundary[pt[sd < -0.25]] = False
     return vis, boundary
 
 
