@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pipeline.limits import Limits
 from stages.preprocess.config import PreprocessConfig
 from stages.recognize.config import RecognizeConfig
 from stages.texture.config import TextureConfig
@@ -36,6 +37,9 @@ class CaptureConfig:
     recognize: RecognizeConfig = RecognizeConfig()
     track: TrackConfig = TrackConfig()
     texture: TextureConfig = TextureConfig()
+    limits: Limits = Limits()
+    """Size caps on the input video (pipeline.limits): frame pixels, frame count. They decide
+    only what is accepted, never an output, so resume digests leave them out."""
 
     def __post_init__(self) -> None:
         if self.max_size < 0 or 0 < self.max_size < 64:

@@ -9,16 +9,25 @@ fit quality and the digests of what went into it; it is written last and atomica
 Resume: a stage is skipped on `--resume` when its input digest (video digest, frame range,
 processing size, its config section and version, the shared capture settings, and the
 digests of the layers below it) equals the one recorded in run.json and every file it
-listed still has its recorded sha256. Every file is written atomically (temporary + rename),
-and leftovers of a killed run are swept at the start.
+listed still has its recorded sha256.
+
+Crash consistency: the stages run in a staging directory next to the run directory (a copy of
+the earlier run's files, if any); when the last stage is done and run.json is written there, the
+staging directory replaces the run directory in one atomic swap (Linux renameat2
+RENAME_EXCHANGE). A capture that fails or is killed at any point leaves the run directory as it
+was, absent or the earlier complete run; the next capture sweeps the stale staging directory.
+Inside the staging directory every file is still written atomically (temporary + rename).
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
+import os
 import platform
 import shutil
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -27,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import __version__
-from pipeline.atomic import sweep_leftovers, write_text
+from pipeline.atomic import TMP_PREFIX, write_text
 from pipeline.config import digest as config_digest
 from pipeline.config import to_dict
 from pipeline.errors import BadInputError, UsageError, ValidationFailed
@@ -171,7 +180,14 @@ def capture(
     """Run `model` then `stages` (weakest first) on `video` into `run_dir`; returns run.json's dict.
 
     `cfg` is the resolved CaptureConfig: it must have `max_size` and one section per
-    `StageSpec.config_key`; its other fields are shared settings every stage digest includes.
+    `StageSpec.config_key`; its other fields are shared settings every stage digest includes
+    (and an optional `limits` section: pipeline.limits.Limits).
+
+    The stages run in a staging directory next to `run_dir` (`.walkcap-tmp-<name>-*`, a copy
+    of the earlier run's files when there is one), which replaces `run_dir` in one atomic step
+    when the run is complete (`_commit`). A run that fails or is killed leaves `run_dir` as it
+    was: absent, or the earlier complete run; the next capture sweeps the stale staging
+    directory.
     """
     from pipeline.usd import prims
 
@@ -184,28 +200,147 @@ def capture(
     if run_dir.is_dir() and any(run_dir.iterdir()) and not (run_dir / RUN_JSON).is_file() and not resume:
         if not (run_dir / prims.ROOT_LAYER).exists():
             raise UsageError(f"-o {run_dir}: directory exists and is not a walkcap run; choose a new one")
-    # A run that fails in a directory it created leaves nothing behind; one that fails in an
-    # earlier run's directory leaves that run's files (each is replaced atomically or not at all).
-    fresh = not run_dir.exists() or not any(run_dir.iterdir())
+    target = run_dir.resolve() if run_dir.is_symlink() else run_dir.absolute()
+    _sweep_staging(target)
+    staging = _new_staging(target)
+    limits = getattr(cfg, "limits", None)
+    caps = {} if limits is None else {"max_frame_pixels": limits.max_frame_pixels, "max_frames": limits.max_frames}
     try:
-        (run_dir / "layers").mkdir(parents=True, exist_ok=True)
-        for sub in (run_dir, run_dir / "layers", run_dir / prims.TEXTURES_DIR, run_dir / "masks", run_dir / "cache"):
-            sweep_leftovers(sub)
+        (staging / "layers").mkdir(parents=True, exist_ok=True)
         with FrameProgress("decode", enabled=progress_enabled) as bar:
-            source = FrameSource.open(video, run_dir / "cache", frames=frames, max_size=cfg.max_size,
-                                      progress=bar.update)
+            source = FrameSource.open(video, staging / "cache", frames=frames, max_size=cfg.max_size,
+                                      progress=bar.update, **caps)
+        failed: ValidationFailed | None = None
         try:
-            return _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log)
+            record = _run_stages(video, staging, cfg, stages, model, source, resume, progress_enabled, log)
+        except ValidationFailed as exc:  # complete but invalid: kept (run.json says why), exit 4
+            failed = exc
         finally:
             source.close()
             try:
-                (run_dir / "cache").rmdir()
+                (staging / "cache").rmdir()
             except OSError:
                 pass
+        _commit(staging, target)
     except BaseException:
-        if fresh:
-            shutil.rmtree(run_dir, ignore_errors=True)
+        shutil.rmtree(staging, ignore_errors=True)
         raise
+    if failed is not None:
+        raise failed
+    return record
+
+
+def _staging_prefix(run_dir: Path) -> str:
+    return f"{TMP_PREFIX}{run_dir.name}-"
+
+
+def _sweep_staging(run_dir: Path) -> None:
+    """Remove staging directories a killed capture into `run_dir` left next to it."""
+    parent = run_dir.parent
+    if not parent.is_dir():
+        return
+    prefix = _staging_prefix(run_dir)
+    for entry in parent.iterdir():
+        if entry.name.startswith(prefix) and entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+
+
+def _new_staging(run_dir: Path) -> Path:
+    """A fresh staging directory next to `run_dir`, holding a copy of the earlier run's files.
+
+    Copies, not hard links: a stage that rewrote a file in place would otherwise write through
+    into the earlier run. Leftover temporaries (`.walkcap-tmp-*`) and the frame cache are not
+    copied.
+    """
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(run_dir), dir=run_dir.parent))
+    if run_dir.is_dir():
+        os.chmod(staging, run_dir.stat().st_mode & 0o7777)
+        for top, dirs, files in os.walk(run_dir):
+            rel = Path(top).relative_to(run_dir)
+            dirs[:] = [d for d in dirs if not d.startswith(TMP_PREFIX) and not (rel == Path(".") and d == "cache")]
+            for d in dirs:
+                src = Path(top) / d
+                if src.is_symlink():
+                    os.symlink(os.readlink(src), staging / rel / d)
+                else:
+                    (staging / rel / d).mkdir()
+            dirs[:] = [d for d in dirs if not (Path(top) / d).is_symlink()]
+            for f in files:
+                if f.startswith(TMP_PREFIX):
+                    continue
+                src = Path(top) / f
+                if src.is_symlink():
+                    os.symlink(os.readlink(src), staging / rel / f)
+                else:
+                    shutil.copy2(src, staging / rel / f)
+    else:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(staging, 0o777 & ~umask)
+    return staging
+
+
+def fsync_dir(directory: Path) -> None:
+    """Make a rename in `directory` durable."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+_RENAME_EXCHANGE = 2  # linux/fs.h
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two directories atomically (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd = -100
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP, errno.EXDEV, errno.EPERM):
+        return False
+    raise OSError(err, f"could not swap {a} and {b}: {os.strerror(err)}")
+
+
+def _commit(staging: Path, run_dir: Path) -> None:
+    """Put the complete run in `staging` in place of `run_dir` in one step.
+
+    `run_dir` absent or empty: a rename. An earlier run there: the two directories are swapped
+    atomically and the earlier run, now under the staging name, is deleted. Where the swap is
+    not available (another OS or file system) or the process's working directory is inside
+    `run_dir` (renaming it away would strand the user's shell in a deleted directory), the
+    files are moved in one by one instead, run.json last: a kill during that window leaves new
+    layers under an old run.json, which `--resume` detects by their digests.
+    """
+    if not run_dir.exists() or (run_dir.is_dir() and not any(run_dir.iterdir())):
+        os.replace(staging, run_dir)
+        fsync_dir(run_dir.parent)
+        return
+    cwd = Path.cwd().resolve()
+    inside = cwd == run_dir.resolve() or run_dir.resolve() in cwd.parents
+    if not inside and _exchange(staging, run_dir):
+        fsync_dir(run_dir.parent)
+        shutil.rmtree(staging, ignore_errors=True)
+        return
+    entries = sorted((p for p in staging.rglob("*") if not p.is_dir() or p.is_symlink()),
+                     key=lambda p: (p.name == RUN_JSON, p.name == "walker.usda", str(p)))
+    for src in entries:
+        dst = run_dir / src.relative_to(staging)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(src, dst)
+    shutil.rmtree(staging, ignore_errors=True)
 
 
 def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log) -> dict:
@@ -217,7 +352,9 @@ def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_ena
     prev_stages = previous.get("stages", {})
 
     video_sha = sha256_file(video)
-    shared = {k: v for k, v in to_dict(cfg).items() if k not in {s.config_key for s in stages if s.config_key}}
+    # Limits decide what is accepted, never what is written: a changed limit reruns nothing.
+    shared = {k: v for k, v in to_dict(cfg).items()
+              if k not in {s.config_key for s in stages if s.config_key} | {"limits"}}
     record: dict = {
         "format": RUN_FORMAT,
         "version": RUN_VERSION,
