@@ -129,7 +129,12 @@ def _child(argv: list[str]) -> int:
 
     try:
         info = probe_video(args.video)
-        if info.width * info.height > args.max_frame_pixels or info.width <= 0 or info.height <= 0:
+        if info.width <= 0 or info.height <= 0:
+            raise BadInputError(
+                f"{args.video}: the video stream declares no usable frame size ({info.width}x{info.height}); "
+                "the file is damaged or forged, re-export it"
+            )
+        if info.width * info.height > args.max_frame_pixels:
             raise BadInputError(
                 f"{args.video}: frames are {info.width}x{info.height}, more than the {args.max_frame_pixels}-pixel "
                 "limit (limits.max_frame_pixels); downscale the video first"
