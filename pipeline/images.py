@@ -7,7 +7,11 @@ forged 100000×100000 header costs nothing.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -27,9 +31,33 @@ def _one_line(message: str) -> str:
     return " ".join(message.split())[:300] or "unknown error"
 
 
+@contextlib.contextmanager
+def _libraries_quiet() -> Iterator[None]:
+    """Keep what image libraries print themselves (libpng's "IDAT: Read error" on a truncated
+    file) off the process's stderr while OpenImageIO reads: the error reaches us through
+    OpenImageIO's geterror() and becomes one BadInputError line. File descriptor 2 is pointed
+    at a scratch file for the duration (reads happen on the calling thread)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable stderr: nothing to protect
+        yield
+        return
+    try:
+        with tempfile.TemporaryFile() as scratch:
+            os.dup2(scratch.fileno(), 2)
+            try:
+                yield
+            finally:
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
+
+
 def image_size(path: str | os.PathLike) -> tuple[int, int, int]:
     """(width, height, channels) from the header, without decoding pixels."""
-    inp = oiio.ImageInput.open(str(path))
+    with _libraries_quiet():
+        inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise BadInputError(f"{path}: not a readable image ({_one_line(oiio.geterror())})")
     try:
@@ -53,14 +81,15 @@ def read_rgb8(path: str | os.PathLike, max_pixels: int = DEFAULT_MAX_IMAGE_PIXEL
             f"{path}: image is {width}x{height}, more than the {max_pixels}-pixel limit "
             "(limits.max_image_pixels); downscale it first"
         )
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise BadInputError(f"{path}: not a readable image")
-    try:
-        data = inp.read_image(0, 0, 0, min(channels, 4), oiio.UINT8)
-        err = inp.geterror()
-    finally:
-        inp.close()
+    with _libraries_quiet():
+        inp = oiio.ImageInput.open(str(path))
+        if inp is None:
+            raise BadInputError(f"{path}: not a readable image")
+        try:
+            data = inp.read_image(0, 0, 0, min(channels, 4), oiio.UINT8)
+            err = inp.geterror()
+        finally:
+            inp.close()
     if data is None or err:
         raise BadInputError(f"{path}: image data is corrupt or truncated ({_one_line(err or 'no pixels')})")
     data = np.asarray(data, dtype=np.uint8).reshape(height, width, -1)
@@ -79,8 +108,9 @@ def read_linear(path: str | os.PathLike, max_pixels: int = DEFAULT_MAX_IMAGE_PIX
     width, height, channels = image_size(path)
     if width * height > max_pixels:
         raise BadInputError(f"{path}: image is {width}x{height}, more than the {max_pixels}-pixel limit")
-    buf = oiio.ImageBuf(str(path))
-    data = buf.get_pixels(oiio.FLOAT)
+    with _libraries_quiet():
+        buf = oiio.ImageBuf(str(path))
+        data = buf.get_pixels(oiio.FLOAT)
     if data is None or buf.has_error:
         raise BadInputError(f"{path}: image data is corrupt or truncated ({_one_line(buf.geterror())})")
     return np.asarray(data, dtype=np.float32).reshape(height, width, channels)

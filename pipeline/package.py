@@ -23,8 +23,8 @@ from pathlib import Path
 
 from pipeline.atomic import atomic_path
 from pipeline.errors import BadInputError, UnsafePathError, ValidationFailed
-from pipeline.usd.assets import is_inside
-from pipeline.usd.stage import open_stage
+from pipeline.usd.assets import asset_values, is_inside, resolve_asset
+from pipeline.usd.stage import open_stage, usd_read_errors
 
 
 def _dependencies(root: Path, run_dir: Path) -> list[Path]:
@@ -42,20 +42,46 @@ def _dependencies(root: Path, run_dir: Path) -> list[Path]:
     return files
 
 
+def _check_assets(stage, run_dir: Path) -> None:
+    """Every asset path every layer of the stage authors: anchored, inside the run directory
+    (pipeline.usd.assets.resolve_asset) and, when it names a file, a regular one (a FIFO would
+    block the copy into the package forever)."""
+    for layer in stage.GetUsedLayers():
+        if layer.anonymous or not layer.realPath:
+            continue
+        for prop, asset in asset_values(layer):
+            if not asset:
+                continue
+            try:
+                target = resolve_asset(asset, Path(layer.realPath).parent, run_dir)
+            except UnsafePathError as exc:
+                raise UnsafePathError(f"{prop} (in {layer.identifier}): {exc}; refusing to package it") from None
+            if target.exists() and not target.is_file():
+                raise BadInputError(f"{prop} (in {layer.identifier}): {asset!r} names {target}, which is not a "
+                                    "regular file; refusing to package it")
+
+
 def package_stage(root: str | os.PathLike, out: str | os.PathLike) -> list[str]:
     """Package the stage rooted at `root` as the .usdz `out`; returns the package's file list."""
+    from pipeline.usd.stage import usd_diagnostics_captured
+
+    with usd_diagnostics_captured():  # usd-core's own warnings stay off stderr: errors are one line
+        return _package(Path(root), Path(out))
+
+
+def _package(root: Path, out: Path) -> list[str]:
     from pxr import Sdf, UsdUtils
 
     from pipeline.validate import failing, validate_stage
 
-    root = Path(root)
-    out = Path(out)
     if out.suffix.lower() != ".usdz":
         raise BadInputError(f"-o {out}: the package must be a .usdz file")
     run_dir = root.resolve().parent
-    stage = open_stage(root)
+    stage = open_stage(root, confine=True)  # hostile sublayers/references refused before USD reads them
+    _check_assets(stage, run_dir)
     _dependencies(root, run_dir)  # refuse before writing anything
-    flat = stage.Flatten()
+    with usd_read_errors(root):  # a damaged .usdc value surfaces only when flattening reads it
+        flat = stage.Flatten()
     copies: dict[Path, str] = {}
 
     def relative(asset: str) -> str:

@@ -61,14 +61,25 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pxr import Ar, Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, UsdUtils, UsdValidation
+from pxr import (
+    Ar,
+    Kind,
+    Sdf,
+    Tf,
+    Usd,
+    UsdGeom,
+    UsdShade,
+    UsdSkel,
+    UsdUtils,
+    UsdValidation,
+)
 
 import pipeline.usd  # noqa: F401  (registers WalkcapShotAPI / WalkcapGaitAPI before any stage opens)
 from pipeline.errors import UnsafePathError, ValidationFailed
 from pipeline.usd import prims
-from pipeline.usd.assets import check_asset_syntax, resolve_asset
+from pipeline.usd.assets import asset_values, check_asset_syntax, resolve_asset
 from pipeline.usd.materials import texture_of
-from pipeline.usd.stage import open_stage
+from pipeline.usd.stage import diagnostic_text, open_stage, usd_error_summary
 from schemas.body import JOINT_NAMES, JOINT_PATHS
 from schemas.usd import GAIT_API, SHOT_API
 
@@ -1029,40 +1040,6 @@ def _package_of(layer: Sdf.Layer) -> tuple[Path, str] | None:
     return None
 
 
-def _asset_values(layer: Sdf.Layer) -> list[tuple[Sdf.Path, str]]:
-    """(property path, authored path) of every asset-valued attribute opinion in `layer`,
-    defaults and time samples, read from the layer's specs (so each path is anchored at the
-    layer that authored it)."""
-    found: list[tuple[Sdf.Path, str]] = []
-    asset_types = (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray)
-
-    def values(v: object) -> Iterable[str]:
-        if isinstance(v, Sdf.AssetPath):
-            yield v.path
-        elif v is not None and not isinstance(v, (str, bytes)):
-            try:
-                items = list(v)  # Sdf.AssetPathArray
-            except TypeError:
-                return
-            for x in items:
-                if isinstance(x, Sdf.AssetPath):
-                    yield x.path
-
-    def visit(path: Sdf.Path) -> None:
-        if not path.IsPropertyPath():
-            return
-        spec = layer.GetAttributeAtPath(path)
-        if not spec or spec.typeName not in asset_types:
-            return
-        if spec.HasDefaultValue():
-            found.extend((path, a) for a in values(spec.default))
-        for t in layer.ListTimeSamplesForPath(path):
-            found.extend((path, a) for a in values(layer.QueryTimeSample(path, t)))
-
-    layer.Traverse(Sdf.Path.absoluteRootPath, visit)
-    return found
-
-
 @_rule("AssetPaths")
 def check_asset_paths(ctx: _Context, r: _Report) -> None:
     """DESIGN §4 "Asset paths are anchored (`./` or `../`) and stay inside the run directory; a
@@ -1092,7 +1069,7 @@ def check_asset_paths(ctx: _Context, r: _Report) -> None:
               if layer != ctx.stage.GetSessionLayer()]
     for layer in layers:
         arcs = [(layer.identifier, a, True) for a in layer.GetCompositionAssetDependencies()]
-        attrs = [(str(p), a, False) for p, a in _asset_values(layer)]
+        attrs = [(str(p), a, False) for p, a in asset_values(layer)]
         for where, asset, is_layer in arcs + attrs:
             if not asset or (layer.identifier, where, asset) in seen:
                 continue
@@ -1226,7 +1203,12 @@ def _stock_findings(stage: Usd.Stage) -> list[Finding]:
     registry = UsdValidation.ValidationRegistry()
     context = UsdValidation.ValidationContext(registry.GetOrLoadAllValidators())
     out = []
-    for err in context.Validate(stage):
+    try:
+        errors = context.Validate(stage)
+    except Tf.ErrorException as exc:  # a value of a damaged layer that USD cannot unpack
+        return [Finding("usdValidation", "error", _SITE_NONE,
+                        f"the stock validators could not read the stage: {usd_error_summary(exc)}")]
+    for err in errors:
         if err.HasNoError():
             continue
         kind = err.GetType()
@@ -1245,7 +1227,7 @@ def _stock_findings(stage: Usd.Stage) -> list[Finding]:
 def _diagnostic_findings(diagnostics: Iterable[object], where: str) -> list[Finding]:
     out = []
     for d in diagnostics:
-        text = str(getattr(d, "commentary", d)).strip().splitlines()
+        text = diagnostic_text(d).strip().splitlines()
         if text:
             out.append(Finding("usd:Diagnostic", "warning", where, text[0]))
     return out
@@ -1277,7 +1259,9 @@ def validate_stage(
         if isinstance(path_or_stage, Usd.Stage):
             stage = path_or_stage
         else:
-            stage = open_stage(path_or_stage)
+            # Confined: a hostile sublayer/reference is refused (exit 3) before USD reads it; a
+            # sublayer that names no file is left to the AssetPaths rule.
+            stage = open_stage(path_or_stage, confine=True, missing_sublayers_ok=True)
         root = stage.GetRootLayer()
         open_diags = _diagnostic_findings(delegate.TakeUncoalescedDiagnostics(), root.identifier)
         package = None

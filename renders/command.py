@@ -49,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="render threads (default: all cores); the output does not depend on it")
     parser.add_argument("--crf", type=int, default=None, metavar="N",
                         help=f"H.264 quality, 0 (lossless) .. 51 (default: {CRF_DEFAULT})")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="limits.KEY=VALUE",
+                        help="raise or lower a size cap, e.g. --set limits.max_image_pixels=268435456 "
+                             "(keys: see pipeline/limits.py)")
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -74,9 +77,23 @@ def parse_frames(text: str, available: range) -> range:
     return range(start, stop)
 
 
+def _limits(overrides: list[str]):
+    """pipeline.limits.Limits from `--set limits.KEY=VALUE` (the only section render takes)."""
+    from pipeline.config import ConfigError, from_dict, merge, parse_override
+    from pipeline.limits import Limits
+
+    data: dict = {}
+    for text in overrides:
+        item = parse_override(text)
+        if set(item) != {"limits"}:
+            raise ConfigError(f"--set {text!r}: walkcap render takes only limits.KEY=VALUE")
+        data = merge(data, item["limits"])
+    return from_dict(Limits, data, "limits")
+
+
 def run(args: argparse.Namespace) -> int:
     from pipeline.progress import FrameProgress
-    from pipeline.usd.stage import open_stage
+    from pipeline.usd.stage import open_stage, usd_diagnostics_captured, usd_read_errors
     from renders import output
     from renders.render import render_frames, stage_frames
 
@@ -89,15 +106,18 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--crf {crf}: give a value in 0..51 (lower is better quality)")
     spp = SPP_DEFAULT if args.spp is None else args.spp
     size = parse_size(args.size) if args.size is not None else None
+    limits = _limits(args.overrides)
 
-    stage = open_stage(args.stage)
+    # Untrusted input: its sublayers and references are confined to its directory before USD
+    # reads any of them; a value USD cannot decode later (a damaged .usdc) is bad input too.
+    stage = open_stage(args.stage, confine=True)
     frames = parse_frames(args.frames, stage_frames(stage)) if args.frames is not None else None
     fps = float(stage.GetTimeCodesPerSecond())
     del stage  # render_frames opens it again, through the same checks
 
-    with FrameProgress("render") as bar:
+    with usd_diagnostics_captured(), usd_read_errors(args.stage), FrameProgress("render") as bar:
         job = render_frames(args.stage, frames=frames, size=size, spp=spp, variant=args.variant,
-                            threads=args.threads, progress=bar.update)
+                            threads=args.threads, progress=bar.update, limits=limits)
         if kind == "mp4":
             output.check_video_size(job.width, job.height)
         count = output.write_output(job, args.output, kind, fps, crf, total=len(job))

@@ -28,6 +28,7 @@ import numpy as np
 from pxr import Usd, UsdGeom
 
 from pipeline.errors import BadInputError, UsageError
+from pipeline.limits import Limits
 from pipeline.progress import ProgressFn, no_progress
 from pipeline.usd import prims
 from pipeline.usd.shot_info import read_resolution
@@ -40,9 +41,18 @@ DEFAULT_SPP = 4
 """Samples per pixel: the look is unlit, so samples only antialias edges and texture detail."""
 
 MAX_SPP = 4096
-MAX_RENDER_PIXELS = 8192 * 8192
+MAX_RENDER_PIXELS = Limits.max_render_pixels
+MAX_RENDER_FRAMES = Limits.max_render_frames
+"""Defaults of limits.max_render_pixels / max_render_frames (pipeline.limits)."""
 ASPECT_TOLERANCE = 0.005
 """A requested size's aspect ratio may differ from the camera's (hAperture / vAperture) by 0.5 %."""
+
+
+def _mitsuba_reason(exc: BaseException) -> str:
+    """Mitsuba's message without its source-file prefixes ('[parser.cpp:1718] …')."""
+    import re
+
+    return " ".join(re.sub(r"\[[\w.]+:\d+\]\s*", "", str(exc)).split())[:300]
 
 
 def stage_frames(stage: Usd.Stage) -> range:
@@ -60,20 +70,29 @@ def camera_aspect(stage: Usd.Stage) -> float:
     cam = UsdGeom.Camera(prim)
     h = cam.GetHorizontalApertureAttr().Get()
     v = cam.GetVerticalApertureAttr().Get()
-    if not h or not v or h <= 0 or v <= 0:
+    numbers = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (h, v))
+    if not numbers or not (np.isfinite([h, v]).all() and h > 0 and v > 0):
         raise BadInputError(f"{where}: {prims.CAMERA} has no positive horizontal/vertical aperture")
     return float(h) / float(v)
 
 
-def resolve_size(stage: Usd.Stage, size: tuple[int, int] | None) -> tuple[int, int]:
-    """The raster to render: `size`, else the shot's resolution; its aspect must be the camera's."""
+def resolve_size(stage: Usd.Stage, size: tuple[int, int] | None,
+                 max_pixels: int = MAX_RENDER_PIXELS) -> tuple[int, int]:
+    """The raster to render: `size`, else the shot's resolution; its aspect must be the camera's
+    and it has at most `max_pixels` pixels (limits.max_render_pixels)."""
     where = stage.GetRootLayer().realPath or stage.GetRootLayer().identifier
     aspect = camera_aspect(stage)
     if size is None:
         found = read_resolution(stage)
         if found is None:
-            raise UsageError(f"{where} has no shot resolution (WalkcapShotAPI); give --size WxH")
+            raise BadInputError(f"{where} has no usable shot resolution (WalkcapShotAPI walkcap:shot:resolution, "
+                                "two positive integers); fix the stage or give --size WxH")
         width, height = found
+        if width * height > max_pixels:
+            raise BadInputError(
+                f"{where}: the shot resolution {width}x{height} is more than {max_pixels} pixels "
+                "(limits.max_render_pixels); the stage is damaged or forged (give --size WxH to render it smaller)"
+            )
         if abs((width / height) / aspect - 1.0) > ASPECT_TOLERANCE:
             raise BadInputError(
                 f"{where}: the shot resolution {width}x{height} does not have the camera's aspect ratio "
@@ -81,9 +100,10 @@ def resolve_size(stage: Usd.Stage, size: tuple[int, int] | None) -> tuple[int, i
             )
         return width, height
     width, height = (int(size[0]), int(size[1]))
-    if width < 1 or height < 1 or width * height > MAX_RENDER_PIXELS:
+    if width < 1 or height < 1 or width * height > max_pixels:
         raise UsageError(
-            f"size {width}x{height} is out of range; give a size of at least 1x1 and at most {MAX_RENDER_PIXELS} pixels"
+            f"size {width}x{height} is out of range; give a size of at least 1x1 and at most {max_pixels} pixels "
+            "(limits.max_render_pixels)"
         )
     if abs((width / height) / aspect - 1.0) > ASPECT_TOLERANCE:
         suggestion = f"{width}x{max(1, round(width / aspect))}"
@@ -94,10 +114,19 @@ def resolve_size(stage: Usd.Stage, size: tuple[int, int] | None) -> tuple[int, i
     return width, height
 
 
-def resolve_frames(stage: Usd.Stage, frames: range | None) -> range:
-    """`frames` checked against the stage's range (None: all of them)."""
+def resolve_frames(stage: Usd.Stage, frames: range | None, max_frames: int = MAX_RENDER_FRAMES) -> range:
+    """`frames` checked against the stage's range (None: all of them, at most `max_frames`)."""
     available = stage_frames(stage)
+    where = stage.GetRootLayer().realPath or stage.GetRootLayer().identifier
+    if len(available) == 0:
+        raise BadInputError(f"{where}: the stage has no frames (startTimeCode {available.start}, endTimeCode "
+                            f"{available.stop - 1}); fix its frame range")
     if frames is None:
+        if len(available) > max_frames:
+            raise BadInputError(
+                f"{where}: the stage claims {len(available)} frames, more than {max_frames} "
+                "(limits.max_render_frames); the stage is damaged or forged (give --frames A:B to render part of it)"
+            )
         return available
     if frames.step != 1:
         raise UsageError(f"frames must be consecutive (step 1), got step {frames.step}")
@@ -135,23 +164,30 @@ class FrameRender:
         threads: int | None = None,
         progress: ProgressFn | None = None,
         report: dict | None = None,
+        limits: Limits | None = None,
     ):
         start = time.perf_counter()
+        limits = limits or Limits()
         if not isinstance(spp, int) or not 1 <= spp <= MAX_SPP:
             raise UsageError(f"spp must be an integer in 1..{MAX_SPP}, got {spp}")
         if threads is not None and (not isinstance(threads, int) or threads < 1):
             raise UsageError(f"threads must be a positive integer, got {threads}")
         stage = open_stage(Path(stage_path))
-        self.frames = resolve_frames(stage, frames)
-        self.width, self.height = resolve_size(stage, size)
+        self.frames = resolve_frames(stage, frames, limits.max_render_frames)
+        self.width, self.height = resolve_size(stage, size, limits.max_render_pixels)
         self.spp = spp
         self.threads = threads
         self.variant = variants.choose_variant(variant)
-        self.shot: ShotData = read_shot(stage, self.frames, self.width, self.height)
+        self.shot: ShotData = read_shot(stage, self.frames, self.width, self.height,
+                                        max_texture_pixels=limits.max_image_pixels)
         self._progress = progress or no_progress
         self._mi = variants.activate(self.variant)
         self._apply_threads()
-        self._scene = load_scene(scene_dict(self.shot, 0))
+        try:
+            self._scene = load_scene(scene_dict(self.shot, 0))
+        except RuntimeError as exc:  # Mitsuba's own checks of what the stage held (its plugins' messages)
+            raise BadInputError(f"{stage_path}: Mitsuba cannot build a scene from the stage ({_mitsuba_reason(exc)})") \
+                from None
         self._params = self._mi.traverse(self._scene)
         self._layouts = [mesh_layout(s) if s.animated else None for s in self.shot.surfaces]
         self.setup_seconds = time.perf_counter() - start
@@ -194,7 +230,11 @@ class FrameRender:
                 continue
             key = f"{shape_key(i)}.vertex_positions"
             p[key] = type(p[key])(layout.positions_at(surface, self.shot.camera, index).ravel())
-        p.update()
+        try:
+            p.update()
+        except RuntimeError as exc:
+            raise BadInputError(f"{self.shot.stage_path}: Mitsuba cannot render frame {self.frames[index]} of the "
+                                f"stage ({_mitsuba_reason(exc)})") from None
 
     def _render(self, frame: int) -> np.ndarray:
         image = self._mi.render(self._scene, spp=self.spp, seed=frame % (1 << 32))
@@ -232,6 +272,7 @@ def render_frames(
     threads: int | None = None,
     progress: ProgressFn | None = None,
     report: dict | None = None,
+    limits: Limits | None = None,
 ) -> FrameRender:
     """Render `stage_path` through /Shot/Camera, one frame at a time.
 
@@ -245,6 +286,7 @@ def render_frames(
         threads: Dr.Jit worker threads (None: all cores). Output does not depend on it.
         progress: called as progress(done, total) after each frame.
         report: a dict to fill with `FrameRender.settings()` (variant, size, spp, frames…).
+        limits: size caps (pipeline.limits.Limits: raster, frames, texture pixels); None: defaults.
 
     Returns:
         An iterator of (frame index, linear Rec.709 RGB float32 (H, W, 3)) whose `.variant`
@@ -255,4 +297,4 @@ def render_frames(
         UsageError: bad frames, size, spp, threads or variant.
         BadInputError: a missing or unreadable stage, or one that cannot be rendered.
     """
-    return FrameRender(stage_path, frames, size, spp, variant, threads, progress, report)
+    return FrameRender(stage_path, frames, size, spp, variant, threads, progress, report, limits)

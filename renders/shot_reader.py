@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdSkel
+from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from pipeline import images
 from pipeline.camera_model import CameraTrack
@@ -44,6 +44,10 @@ from pipeline.usd.materials import texture_of
 
 MAX_MESH_POINTS = 5_000_000
 """Largest point or face-vertex count accepted per mesh (untrusted input: refuse before allocating)."""
+
+MAX_COORDINATE_M = 1e6
+"""Largest translation (metres) a rendered mesh may have: 1000 km is beyond any shot; float32
+rendering loses the mesh long before 1e30."""
 
 FLAT_GREY_SRGB8 = 128
 """Code value of the flat grey given to a mesh with no texture (sRGB-encoded, ≈ 21.6 % linear)."""
@@ -164,9 +168,15 @@ def _topology(mesh: UsdGeom.Mesh, where: str) -> tuple[np.ndarray, np.ndarray, n
         )
     if len(raw_pts) > MAX_MESH_POINTS or len(indices) > MAX_MESH_POINTS:
         raise BadInputError(f"{where}: more than {MAX_MESH_POINTS} points or face vertices; decimate the mesh")
-    points = np.asarray(raw_pts, dtype=np.float64).reshape(-1, 3)
-    counts = np.asarray(counts, dtype=np.int64)
-    indices = np.asarray(indices, dtype=np.int64)
+    try:  # a hand-edited or damaged stage can hold values of another type (a string, a float array)
+        points = np.asarray(raw_pts, dtype=np.float64).reshape(-1, 3)
+        counts = np.asarray(counts, dtype=np.int64).reshape(-1)
+        indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+    except (TypeError, ValueError):
+        raise BadInputError(
+            f"{where}: points, faceVertexCounts or faceVertexIndices is not an array of the right type "
+            "(point3f[], int[], int[])"
+        ) from None
     if counts.size == 0 or (counts < 3).any() or counts.sum() != indices.size:
         raise BadInputError(f"{where}: faceVertexCounts and faceVertexIndices do not describe polygons of ≥ 3 points")
     if indices.size and (indices.min() < 0 or indices.max() >= len(points)):
@@ -238,6 +248,9 @@ class _TextureReader:
         if found is None:
             return flat_texture(source=f"flat grey ({prim.GetPath()} has no bound texture)")
         asset, colour_space, layer = found
+        if asset is not None and not isinstance(asset, Sdf.AssetPath):
+            raise BadInputError(f"{prim.GetPath()}: its texture's inputs:file is a {type(asset).__name__}, not an "
+                                "asset path; author it as `asset inputs:file = @./textures/x.png@`")
         authored = asset.path if asset is not None else ""
         if not authored:
             return flat_texture(source=f"flat grey ({prim.GetPath()} has an empty texture path)")
@@ -435,6 +448,15 @@ def read_shot(
         st = _corner_st(mesh, len(points), triangles, corners, face_of_tri, int(face_of_tri.max()) + 1, where)
         if not np.isfinite(to_world).all():
             raise BadInputError(f"{where}: its transform contains NaN or infinity")
+        # A transform that collapses the mesh (a zero scale, a zero bind matrix) or throws it
+        # beyond any shot (1e30 m) leaves nothing a renderer can sample: say so here.
+        det = np.linalg.det(to_world[:, :3, :3])
+        if not (np.abs(det) > 1e-12).all() or np.abs(to_world[:, :3, 3]).max() > MAX_COORDINATE_M:
+            bad = int(np.flatnonzero((np.abs(det) <= 1e-12) | (np.abs(to_world[:, :3, 3]) > MAX_COORDINATE_M).any(1))[0])
+            raise BadInputError(
+                f"{where}: its transform at frame {frames[bad]} is degenerate (zero scale) or more than "
+                f"{MAX_COORDINATE_M:g} m away; fix the joint animation or the xforms"
+            )
         surfaces.append(Surface(
             path=path, points=points, triangles=triangles, st=st, texture=textures.for_prim(prim),
             to_world=to_world, double_sided=bool(mesh.GetDoubleSidedAttr().Get()), joint=joint,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterable
 from pathlib import Path
 
 from pipeline.errors import UnsafePathError
@@ -62,3 +63,39 @@ def is_inside(path: str | os.PathLike, run_dir: str | os.PathLike) -> bool:
     root = Path(run_dir).resolve()
     p = Path(path).resolve()
     return p == root or root in p.parents
+
+
+def asset_values(layer) -> list[tuple[object, str]]:
+    """(property path, authored path) of every asset-valued attribute opinion in `layer`,
+    defaults and time samples, read from the layer's specs (so each path is anchored at the
+    layer that authored it)."""
+    from pxr import Sdf
+
+    found: list[tuple[Sdf.Path, str]] = []
+    asset_types = (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray)
+
+    def values(v: object) -> Iterable[str]:
+        if isinstance(v, Sdf.AssetPath):
+            yield v.path
+        elif v is not None and not isinstance(v, (str, bytes)):
+            try:
+                items = list(v)  # Sdf.AssetPathArray
+            except TypeError:
+                return
+            for x in items:
+                if isinstance(x, Sdf.AssetPath):
+                    yield x.path
+
+    def visit(path: Sdf.Path) -> None:
+        if not path.IsPropertyPath():
+            return
+        spec = layer.GetAttributeAtPath(path)
+        if not spec or spec.typeName not in asset_types:
+            return
+        if spec.HasDefaultValue():
+            found.extend((path, a) for a in values(spec.default))
+        for t in layer.ListTimeSamplesForPath(path):
+            found.extend((path, a) for a in values(layer.QueryTimeSample(path, t)))
+
+    layer.Traverse(Sdf.Path.absoluteRootPath, visit)
+    return found

@@ -33,7 +33,13 @@ def read_resolution(stage: Usd.Stage) -> tuple[int, int] | None:
     attr = shot.GetAttribute("walkcap:shot:resolution")
     if not attr or not attr.HasAuthoredValue():
         return None
-    w, h = attr.Get()
+    value = attr.Get()
+    try:
+        w, h = value
+    except (TypeError, ValueError):  # not an int2 (a damaged or hand-edited stage)
+        return None
+    if not all(isinstance(x, int) and not isinstance(x, bool) for x in (w, h)):
+        return None
     return (int(w), int(h)) if w > 0 and h > 0 else None
 
 
