@@ -21,7 +21,12 @@ first two this process may use):
    processed at 640×360 unless the row says `--max-size 1280`; every row records which raster ran.
 3. Memory: the peak resident set size of the capture's process tree, sampled from /proc every
    0.25 s (the capture, its sandboxed decoder and anything else it starts, summed), and the
-   exact peak of the largest single process (ru_maxrss from wait4); the headline is the larger.
+   exact peak of the largest single process (its VmHWM, polled); the headline is the larger.
+   Not ru_maxrss: Linux carries the launcher's own peak over fork and exec into a child's
+   ru_maxrss (the first full run, bench/results/scale.json, headlined it and so showed up to
+   ~950 MiB for every row after its 1280×720 inputs were made in-process; its
+   `peak_tree_rss_mib` figures are the valid ones; bench/results/scale_memory.json re-measured
+   the memory rows with VmHWM). The inputs are now made in a child (bench/make_inputs.py).
    Issue 8's targets: ≤ 1.5 GB for 1800 frames at 1280×720, < 10 % growth from 600 to 1800.
 4. The peer, in the same run on the same cores: MediaPipe Pose 0.10.14 (`model_complexity=1` =
    `pose_landmark_full`, video mode) through bench/peer_mediapipe.py in its own venv, on exactly
@@ -56,7 +61,6 @@ Without --peer-python (or WALKCAP_PEER_PYTHON) the peer is skipped and the JSON 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import platform
@@ -75,6 +79,7 @@ if str(REPO) not in sys.path:
 CLIP = REPO.parent / "shared" / "data" / "video" / "sports2d_demo.mp4"
 PROBE = REPO / "bench" / "capture_probe.py"
 PEER = REPO / "bench" / "peer_mediapipe.py"
+MAKE_INPUTS = REPO / "bench" / "make_inputs.py"
 STAGES = ("preprocess", "recognize", "track", "texture")
 POLL_S = 0.25
 PAGE_KIB = os.sysconf("SC_PAGE_SIZE") // 1024
@@ -101,7 +106,7 @@ print(json.dumps({"variant": job.variant, "setup_s": setup, "first_frame_s": tim
 
 
 def _descendants(root: int) -> list[int]:
-    """`root` and every live process below it (one scan of /proc)."""
+    """`root` and every live process below it (one scan of /proc)."""  # no psutil: stdlib only
     children: dict[int, list[int]] = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
@@ -121,12 +126,19 @@ def _descendants(root: int) -> list[int]:
     return out
 
 
-def _rss_kib(pid: int) -> int:
+def _rss_hwm_kib(pid: int) -> tuple[int, int]:
+    """(VmRSS, VmHWM) of a live process, KiB; (0, 0) once it is gone."""
+    rss = hwm = 0
     try:
-        with open(f"/proc/{pid}/statm", "rb") as fh:
-            return int(fh.read().split()[1]) * PAGE_KIB
+        with open(f"/proc/{pid}/status", "rb") as fh:
+            for line in fh:
+                if line.startswith(b"VmRSS:"):
+                    rss = int(line.split()[1])
+                elif line.startswith(b"VmHWM:"):
+                    hwm = int(line.split()[1])
     except (OSError, IndexError, ValueError):
-        return 0
+        pass
+    return rss, hwm
 
 
 @dataclass
@@ -135,10 +147,14 @@ class ChildRun:
     wall_s: float
     cpu_s: float
     """User + system seconds of the child and every descendant it waited for."""
+    ru_maxrss_mib: float
+    """ru_maxrss from wait4. Not used for the figures: Linux carries the launcher's own peak
+    over fork and exec into it (so it is at least this bench process's peak)."""
     maxrss_largest_mib: float
-    """ru_maxrss from wait4: the peak of the largest single process of the tree."""
+    """The largest VmHWM (kernel high-water mark of one process's resident set, reset by exec)
+    seen for any process of the tree: exact peaks, unless a process grows after the last poll."""
     peak_tree_mib: float
-    """Largest sampled sum of the tree's resident sets."""
+    """Largest sampled sum of the tree's resident sets (VmRSS every POLL_S seconds)."""
     load_before: list[float]
     load_after: list[float]
     load_samples: list[float]
@@ -157,12 +173,17 @@ def run_child(cmd: list[str], workdir: Path, tag: str, env: dict | None = None) 
     with open(out_path, "w") as out, open(err_path, "w") as err:
         t0 = time.monotonic()
         proc = subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=err, env=env)
-        peak_tree, samples, next_load = 0, [], t0
+        peak_tree, hwm, samples, next_load = 0, 0, [], t0
         while True:
             pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
             if pid:
                 break
-            peak_tree = max(peak_tree, sum(_rss_kib(p) for p in _descendants(proc.pid)))
+            tree = 0
+            for p in _descendants(proc.pid):
+                rss, high = _rss_hwm_kib(p)
+                tree += rss
+                hwm = max(hwm, high)
+            peak_tree = max(peak_tree, tree)
             now = time.monotonic()
             if now >= next_load:
                 samples.append(os.getloadavg()[0])
@@ -170,7 +191,7 @@ def run_child(cmd: list[str], workdir: Path, tag: str, env: dict | None = None) 
             time.sleep(POLL_S)
         wall = time.monotonic() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
-    return ChildRun(proc.returncode, wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024, peak_tree / 1024,
+    return ChildRun(proc.returncode, wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024, hwm / 1024, peak_tree / 1024,
                     load_before, list(os.getloadavg()), samples, out_path.read_text(), err_path.read_text())
 
 
@@ -183,45 +204,19 @@ def _last_line(text: str) -> str:
 # inputs
 
 
-def make_real_inputs(workdir: Path, sizes: list[tuple[int, int]]) -> dict[tuple[int, int], Path]:
-    """Decode the clip once; each size's 230 frames as a raw uint8 file (h, w, 3 per frame)."""
-    import cv2
-
-    from pipeline.video import iter_frames
-
-    raws = {s: workdir / f"clip_{s[0]}x{s[1]}.rgb8" for s in sizes}
-    with contextlib.ExitStack() as stack:
-        handles = {s: stack.enter_context(open(p, "wb")) for s, p in raws.items()}
-        for frame in iter_frames(CLIP):
-            h, w = frame.shape[:2]
-            for (tw, th), fh in handles.items():
-                src = frame
-                if abs(tw / th - w / h) > 0.01:  # another aspect: centre crop, no stretching
-                    cw = round(h * tw / th)
-                    if cw <= w:
-                        x0 = (w - cw) // 2
-                        src = frame[:, x0:x0 + cw]
-                    else:
-                        ch = round(w * th / tw)
-                        y0 = (h - ch) // 2
-                        src = frame[y0:y0 + ch]
-                fh.write(cv2.resize(src, (tw, th), interpolation=cv2.INTER_AREA).tobytes())
-    return raws
-
-
-def write_looped(raw: Path, size: tuple[int, int], frames: int, path: Path, fps: float) -> None:
-    """`frames` frames of the raw clip, cut or looped ping-pong, as H.264 through PyAV."""
-    import numpy as np
-
-    from pipeline.video import VideoWriter
-
-    w, h = size
-    clip = np.memmap(raw, dtype=np.uint8, mode="r").reshape(-1, h, w, 3)
-    n = len(clip)
-    cycle = list(range(n)) + list(range(n - 2, 0, -1))  # no repeated frame at either turn
-    with VideoWriter(path, w, h, fps, crf=18, preset="veryfast") as vw:
-        for k in range(frames):
-            vw.write(np.ascontiguousarray(clip[cycle[k % len(cycle)]]))
+def make_real_inputs(workdir: Path, rows: list[Row]) -> dict[str, Path]:
+    """Every real row's input video, made by bench/make_inputs.py in a child (this process stays
+    small: see run_child)."""
+    videos = {r.name: workdir / f"{r.name}.mp4" for r in rows if r.source == "real"}
+    if not videos:
+        return {}
+    spec = [{"path": str(videos[r.name]), "size": list(r.size), "frames": r.frames} for r in rows if r.name in videos]
+    (workdir / "inputs.json").write_text(json.dumps(spec))
+    done = subprocess.run([sys.executable, str(MAKE_INPUTS), str(workdir / "inputs.json")], cwd=REPO,
+                          capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"bench/make_inputs.py failed: {_last_line(done.stderr)}")
+    return videos
 
 
 # ---------------------------------------------------------------------------------------------
@@ -271,6 +266,7 @@ def capture_once(video: Path, out: Path, max_size: int | None, workdir: Path, ta
     child = run_child(cmd, workdir, tag)
     result = {"rc": child.rc, "wall_s": child.wall_s, "cpu_s": child.cpu_s, "peak_rss_mib": child.peak_mib,
               "peak_tree_rss_mib": child.peak_tree_mib, "maxrss_largest_mib": child.maxrss_largest_mib,
+              "ru_maxrss_mib": child.ru_maxrss_mib,
               "load_before": child.load_before, "load_after": child.load_after, "load_samples": child.load_samples}
     if child.rc != 0 or not (out / "run.json").is_file():
         result["error"] = _last_line(child.stderr)[:300]
@@ -300,6 +296,17 @@ def capture_once(video: Path, out: Path, max_size: int | None, workdir: Path, ta
     result["cpu_s_per_frame"] = child.cpu_s / n
     result["cores_busy"] = child.cpu_s / child.wall_s  # 2.0 = both cores all the time
     result["validation_errors"] = len(run.get("validation", {}).get("errors", []))
+
+    def quality(stage: str, key: str) -> float | None:
+        v = run["stages"].get(stage, {}).get("quality", {}).get(key)
+        return float(v) if isinstance(v, (int, float)) else None
+
+    # How much walker there was to work on: a loop whose walker is found in fewer frames costs
+    # less per frame, and its fps is not comparable with a row that tracks it throughout.
+    result["quality"] = {"walker_present_fraction": quality("preprocess", "walker_present_fraction"),
+                         "tracked_fraction": quality("track", "tracked_fraction"),
+                         "period_frames": quality("recognize", "period_frames"),
+                         "warnings": sum(len(st.get("warnings", [])) for st in run["stages"].values())}
     return result
 
 
@@ -322,6 +329,8 @@ def summarise_row(row: Row, runs: list[dict]) -> dict:
     med["stages"] = {s: {k: _median(ok, "stages", s, k) for k in ("fps", "seconds", "cpu_s_per_frame",
                                                                   "maxrss_after_mib")}
                      for s in STAGES if ok and s in ok[0].get("stages", {})}
+    med["quality"] = {k: _median(ok, "quality", k) for k in ("walker_present_fraction", "tracked_fraction",
+                                                            "period_frames")}
     first = ok[0] if ok else {}
     return {"name": row.name, "source": row.source, "input_size": list(row.size), "frames": row.frames,
             "max_size": row.max_size or 640, "processing_size": first.get("processing_size"),
@@ -498,7 +507,7 @@ def print_table(result: dict) -> None:
           f"load 1-min during: min {_fmt(load['min'], '.2f')} median {_fmt(load['median'], '.2f')} "
           f"max {_fmt(load['max'], '.2f')}")
     head = (f"{'row':<26}{'input':>10}{'proc':>9}{'n':>6}" + "".join(f"{s[:6]:>8}" for s in STAGES)
-            + f"{'stages':>8}{'wall':>7}{'cpu s/f':>9}{'busy':>6}{'RSS MiB':>9}")
+            + f"{'stages':>8}{'wall':>7}{'cpu s/f':>9}{'busy':>6}{'RSS MiB':>9}{'walker':>8}")
     print(head)
     for row in result["rows"]:
         md = row["median"]
@@ -508,11 +517,14 @@ def print_table(result: dict) -> None:
                 + f"{_fmt(md['stages_fps']):>8}{_fmt(md['wall_fps']):>7}{_fmt(md['cpu_s_per_frame'], '.3f'):>9}"
                 + f"{_fmt(md['cores_busy'], '.2f'):>6}"
                 + f"{_fmt(md['peak_rss_mib'], '.0f'):>9}")
+        present = md.get("quality", {}).get("walker_present_fraction")
+        line += f"{_fmt(None if present is None else 100 * present, '.0f'):>7}%"
         if row["failed"]:
             line += f"  ({row['failed']}/{row['repeats']} failed)"
         print(line)
     print("(fps per stage and for the four stages together; wall = the whole `walkcap capture` process; "
-          "cpu s/f = CPU seconds per frame of its process tree; busy = its CPU s / wall s, 2 = both cores)")
+          "cpu s/f = CPU seconds per frame of its process tree; busy = its CPU s / wall s, 2 = both cores; "
+          "walker = frames where preprocess found the walker)")
     peer = result.get("peer")
     if peer and "median" in peer:
         for p in ("full", "crop"):
@@ -590,7 +602,7 @@ def main(argv: list[str] | None = None) -> int:
     out_path = Path(args.out or REPO / "bench" / "results" / ("scale_quick.json" if args.quick else "scale.json"))
     rows = plan(args.quick)
     if args.only:
-        rows = [r for r in rows if r.name in args.only.split(",") or r.name == "clip"]
+        rows = [r for r in rows if r.name in args.only.split(",")]  # no clip row: no peer, no render
 
     t_start = time.monotonic()
     result: dict = {"benchmark": "walkcap capture speed and scale (issue 8)", "mode": "quick" if args.quick else "full",
@@ -604,8 +616,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bench_scale: {len(rows)} rows x {repeat} runs on cores {cores}; load {result['load_at_start']}", flush=True)
     with tempfile.TemporaryDirectory(prefix="walkcap-scale-") as tmp:
         work = Path(tmp)
-        sizes = sorted({r.size for r in rows if r.source == "real"})
-        raws = make_real_inputs(work, sizes) if sizes else {}
+        t0 = time.monotonic()
+        videos = make_real_inputs(work, rows)
+        print(f"  inputs made in {time.monotonic() - t0:.0f} s", flush=True)
         result["rows"] = []
         clip_run = None
         for row in rows:
@@ -613,8 +626,7 @@ def main(argv: list[str] | None = None) -> int:
             if row.source == "clip":
                 video = CLIP
             elif row.source == "real":
-                video = work / f"{row.name}.mp4"
-                write_looped(raws[row.size], row.size, row.frames, video, 30.0)
+                video = videos[row.name]
             else:
                 video_dir = work / row.name
                 synth = run_child([sys.executable, "-m", "pipeline.cli", "synth", "-o", str(video_dir), "--frames",
@@ -647,7 +659,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {row.name}: {time.monotonic() - t0:.0f} s", flush=True)
 
         if clip_run is None:
-            result["peer"] = {"skipped": "the clip's capture failed: nothing to compare"}
+            result["peer"] = {"skipped": "no clip row (--only) or its capture failed: nothing to compare"}
         elif not args.peer_python:
             result["peer"] = {"skipped": "no --peer-python (the MediaPipe venv; see the docstring)"}
         else:

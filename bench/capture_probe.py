@@ -6,8 +6,8 @@ Everything after `--` goes to `walkcap capture` unchanged. Each capture stage's 
 (the stage list that `pipeline.capture_config.capture_stages` returns, replaced in this process
 only) to record, per stage: wall seconds, CPU seconds of this process (user + system, all
 threads: torch's, OpenCV's and Dr.Jit's workers included) and the process's peak resident set
-size once the stage is done (ru_maxrss is a high-water mark, so the stage that raises it is the
-one that needs the memory). The record goes to STAGES.json when the capture ends, with the
+size once the stage is done (VmHWM, a high-water mark: the stage that raises it is the one
+that needs the memory). The record goes to STAGES.json when the capture ends, with the
 torch thread count and the capture's exit code. With `--profile DIR`, each stage also runs
 under its own cProfile (DIR/<stage>.prof, readable with pstats).
 
@@ -28,6 +28,16 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+
+
+def _hwm_mib() -> float:
+    """This process's peak resident set (VmHWM), MiB. Not ru_maxrss: Linux carries the parent's
+    peak over fork and exec into it, so a large launcher would show up here."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
 
 
 def _cpu_s() -> float:
@@ -67,7 +77,7 @@ def main(argv: list[str]) -> int:
                 stages[spec.name] = {
                     "wall_s": time.monotonic() - t0,
                     "cpu_s": _cpu_s() - c0,
-                    "maxrss_after_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                    "maxrss_after_mib": _hwm_mib(),
                 }
         return dataclasses.replace(spec, run=run)
 
@@ -81,9 +91,9 @@ def main(argv: list[str]) -> int:
         "stages": stages,
         "main_wall_s": time.monotonic() - t0,
         "main_cpu_s": _cpu_s() - c0,
-        "self_maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "self_maxrss_mib": _hwm_mib(),
         "children_cpu_s": children.ru_utime + children.ru_stime,
-        "children_maxrss_mib": children.ru_maxrss / 1024,
+        "children_ru_maxrss_mib": children.ru_maxrss / 1024,  # includes this process's peak at their fork
         "torch_threads": torch.get_num_threads() if torch is not None else None,
         "cuda": bool(torch.cuda.is_available()) if torch is not None else None,
         "affinity": sorted(os.sched_getaffinity(0)),
