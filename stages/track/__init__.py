@@ -77,6 +77,9 @@ def run(ctx: StageContext) -> StageOutcome:
     for name, scale in zip(WIDTH_GROUPS, result.width_scales[[PART_GROUP.tolist().index(g) for g in range(len(WIDTH_GROUPS))]]):
         quality[f"width_scale_{name}"] = round(float(scale), 4)
 
+    # Rounded like the per-frame figures: their last bits vary from run to run.
+    quality = {k: round(v, 6) for k, v in quality.items()}
+
     def col(a):
         return [None if not np.isfinite(v) else round(float(v), 4) for v in a]
 

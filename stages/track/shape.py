@@ -129,7 +129,10 @@ class WidthEstimator:
         g = np.ones(len(WIDTH_GROUPS))
         for i, values in enumerate(self.samples):
             if len(values) >= self.min_frames:
-                g[i] = float(np.clip(np.median(values), lo, hi))
+                # Rounded to 1e-4 (a width is not known better than a percent): the last bits of
+                # a measurement vary from run to run, and fed back into the model they would make
+                # the whole track differ in its last bits (captures must be byte-identical).
+                g[i] = round(float(np.clip(np.median(values), lo, hi)), 4)
         return g[PART_GROUP]
 
     @property

@@ -180,11 +180,16 @@ def author_part_widths(stage: Usd.Stage, body: Body, motion: Motion, scales: np.
 
 def tracked_motion(inputs: TrackStageInputs, result: TrackResult) -> Motion:
     """Θ_D on the root track moved by the torso-centre correction (skeleton space)."""
-    rot = sagittal_to_local_rotations(result.theta, inputs.heading)
+    # Rounded (1e-6 rad, 1e-6 m: far below any accuracy figure): the solve's last bits vary from
+    # run to run (numpy's reductions depend on memory alignment, ~1e-14, and the iterations
+    # amplify that to ~1e-9 in a few values), and a rerun must author the same bytes.
+    theta = np.round(result.theta, 6)
+    offset = np.round(result.root_offset, 6)
+    rot = sagittal_to_local_rotations(theta, inputs.heading)
     tr = inputs.motion.translations.copy()
     fwd = inputs.forward - (inputs.forward @ WORLD_UP)[:, None] * WORLD_UP
     fwd /= np.maximum(np.linalg.norm(fwd, axis=1, keepdims=True), 1e-12)
-    delta_world = result.root_offset[:, :1] * fwd + result.root_offset[:, 1:] * WORLD_UP
+    delta_world = offset[:, :1] * fwd + offset[:, 1:] * WORLD_UP
     delta_skel = np.einsum("tab,tb->ta", np.linalg.inv(inputs.to_world[:, :3, :3]), delta_world)
     tr[:, 0] += delta_skel
     return Motion(inputs.motion.fps, rot, tr)
