@@ -9,7 +9,7 @@ Roughness 1 and no specular: the captured texture already holds the shot's light
 
 from __future__ import annotations
 
-from pxr import Gf, Sdf, Usd, UsdShade
+from pxr import Gf, Sdf, Tf, Usd, UsdShade
 
 SOURCE_COLOUR_SPACES = ("sRGB", "raw")
 
@@ -22,6 +22,20 @@ def author_texture_material(
         raise ValueError(f"colour space {colour_space!r}; valid: {', '.join(SOURCE_COLOUR_SPACES)}")
     if not (texture_asset.startswith("./") or texture_asset.startswith("../")):
         raise ValueError(f"texture path {texture_asset!r} must be anchored ('./' or '../')")
+    try:
+        return _author_texture_material(stage, path, texture_asset, colour_space)
+    except Tf.ErrorException:
+        # Over a stage whose layers already type these inputs otherwise (`string inputs:file`
+        # in a damaged or hand-edited capture), USD refuses the value: that is bad input.
+        from pipeline.errors import BadInputError
+
+        raise BadInputError(
+            f"{path}: the stage below already authors this material's inputs with other value types "
+            "(inputs:file must be an asset); fix the stage"
+        ) from None
+
+
+def _author_texture_material(stage: Usd.Stage, path: str, texture_asset: str, colour_space: str) -> UsdShade.Material:
     mat = UsdShade.Material.Define(stage, path)
     surf = UsdShade.Shader.Define(stage, f"{path}/PreviewSurface")
     surf.CreateIdAttr("UsdPreviewSurface")
