@@ -127,7 +127,7 @@ def test_hostile_paths_are_refused_with_one_line_and_nothing_written(cases: list
             by_id[jid] = (command, case)
     records = run_cases("pipeline.cli:main", jobs, tmp_path / "forkrun",
                         preload=("pipeline.cli", "pipeline.validate", "pipeline.validate_command", "renders.command",
-                                 "renders.render", "pipeline.package", "pipeline.package_command",
+                                 "renders.render", "renders.output", "pipeline.package", "pipeline.package_command",
                                  "tests.support.forkrun:warm_render"),
                         commands=("render", "package", "check"))
     problems = {jid: p for jid, rec in records.items() if (p := _problems(*by_id[jid], rec))}
