@@ -63,7 +63,7 @@ def test_track_improves_the_silhouette_on_sports2d(shared_data, tmp_path):
           f"{q['tracked_fraction']:.0%} of the frames; residual {q['residual_px_median']:.2f} px")
     assert q["tracked_fraction"] > 0.3  # the walker is whole and its mask sane in about 40 % of the clip
     # Recognition alone: 0.53. Tracking with the limb and phase searches and her own part
-    # widths: 0.72 (0.64 before them). The issue asks 0.75; the mask itself caps it (about a
+    # widths: 0.71 (0.64 before them). The issue asks 0.75; the mask itself caps it (about a
     # tenth of her torso is missing from it where her clothes match the wall and the lawn, and
     # in frames 39-52 a tree trunk hides part of her legs).
     assert q["iou_median"] >= 0.70
