@@ -2,8 +2,8 @@
 
 A 60-frame synthetic panzoom shot is rendered, captured with `walkcap capture` (every stage
 that exists), and the capture's root layer is imported by the same probe as
-test_blender_import. Per-part textures come with the texture stage (not built yet); the
-background plane's mosaic texture is checked here.
+test_blender_import: bones against UsdSkel, lens, frame range, skinning, the background plane's
+mosaic texture and each part's recovered texture (the texture stage's `textures/<part>.png`).
 """
 
 import json
@@ -72,3 +72,12 @@ def test_capture_camera_frame_range_parts_and_background(imported):
         assert "ARMATURE" in mesh["modifiers"] and mesh["vertex_groups"] == [name]
     bg = data["meshes"]["Background"]["materials"][0]["images"]
     assert Path(bg[0]).name == "background.png" and Path(bg[0]).is_file()
+
+
+def test_capture_parts_carry_their_recovered_textures(imported):
+    _, _, data, run = imported
+    assert "texture" in run["stages"]
+    for name in JOINT_NAMES:
+        images = data["meshes"][name]["materials"][0]["images"]
+        assert [Path(i).name for i in images] == [f"{name}.png"], name
+        assert Path(images[0]).is_file()
