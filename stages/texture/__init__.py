@@ -68,6 +68,7 @@ def run(ctx: StageContext) -> StageOutcome:
         "frames_with_samples": float(int((result.samples_per_frame > 0).sum())),
     }
     quality.update({f"observed_fraction_{k}": round(v, 4) for k, v in result.observed_fraction.items()})
+    quality.update({f"frames_used_{k}": float(v) for k, v in result.frames_used.items()})
     per_frame = {"samples": [int(v) for v in result.samples_per_frame]}
     return StageOutcome(files=tuple(files), quality=quality, per_frame=per_frame, warnings=tuple(warnings))
 

@@ -9,16 +9,16 @@ part in every frame, with the visibility made explicit, and merge:
 2. Visibility: a texel counts only if it faces the camera within `max_view_angle_deg`, is not
    hidden by another, nearer part (per-part z-buffers of the front-facing texels, splatted to
    pixels and closed by a 3×3 minimum filter so a one-pixel gap in a near part does not let a
-   far texel show through it), falls inside the frame and inside the detected walker mask (eroded, so mixed
-   edge pixels stay out; frames where the walker is hidden or absent thus add nothing).
+   far texel show through it), falls inside the frame and inside the detected walker mask
+   (optionally eroded; frames where the walker is hidden or absent thus add nothing).
 3. Its colour is the frame bilinearly sampled there, in linear light, and the texture is the
-   weighted mean over frames, weight cos(view angle)^power, times `anchor_weight` on anchor and
-   complement-anchor frames. The weighted mean is the value that best reproduces all those
-   frames in the least-squares sense, which is what rendering the asset back is judged on.
+   weighted mean over frames (weight cos(view angle)^power, times `anchor_weight` on anchor
+   and complement-anchor frames; by default every sample weighs the same). The equal-weight
+   mean is the value that best reproduces all those frames in the least-squares sense, which
+   is what rendering the asset back is judged on.
 4. Texels no frame saw (the far side of a side view) take the colour of the nearest seen texel
    in texture space; a part never seen (or glimpsed at fewer than `min_observed_fraction` of
-   its texels) takes its left/right counterpart's texture, else
-   the walker's mean colour. The renderer never shows them from the capture camera, but a
+   its texels) takes its left/right counterpart's texture, else the walker's mean colour. The renderer never shows them from the capture camera, but a
    remix or a DCC user may turn the walker round.
 
 Streaming: per frame O(texels) work and O(texels) accumulators; nothing grows with the shot.
