@@ -17,7 +17,8 @@ from pathlib import Path
 TMP_PREFIX = ".walkcap-tmp-"
 
 
-def _fsync_dir(directory: Path) -> None:
+def fsync_dir(directory: Path) -> None:
+    """Make a rename in `directory` durable (best effort: a directory that cannot be opened is skipped)."""
     try:
         fd = os.open(directory, os.O_RDONLY)
     except OSError:
@@ -49,7 +50,7 @@ def atomic_path(final: str | os.PathLike) -> Iterator[Path]:
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, final)
-        _fsync_dir(final.parent)
+        fsync_dir(final.parent)
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -89,7 +90,7 @@ def atomic_dir(final: str | os.PathLike) -> Iterator[Path]:
             os.rmdir(old)
             os.replace(final, old)
         os.replace(staging, final)
-        _fsync_dir(final.parent)
+        fsync_dir(final.parent)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
     finally:

@@ -68,6 +68,7 @@ from pipeline.usd.walker import (
     author_walker_animation,
     read_motion,
     root_track_world,
+    skeleton_to_world,
 )
 from schemas.body import DEFAULT_HEIGHT_M, JOINT_NAMES, Body
 from schemas.motion import Motion
@@ -328,17 +329,6 @@ def capture_walking_line(cap: Capture) -> CaptureLine:
         return capture_line(root, forward, vis)
     except ValueError as exc:
         raise BadInputError(f"{cap.path}: {exc}") from None
-
-
-def skeleton_to_world(stage: Usd.Stage, frames: range) -> np.ndarray:
-    """(T, 4, 4) column-vector matrices of /Shot/Walker/Skel's local-to-world transform."""
-    prim = stage.GetPrimAtPath(prims.SKELETON)
-    cache = UsdGeom.XformCache()
-    out = []
-    for k in frames:
-        cache.SetTime(Usd.TimeCode(k))
-        out.append(np.array(cache.GetLocalToWorldTransform(prim)).T)
-    return np.stack(out)
 
 
 def fully_visible(cap: Capture, body: Body, world_motion: Motion, chunk: int = 64) -> np.ndarray | None:

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import __version__
-from pipeline.atomic import TMP_PREFIX, write_text
+from pipeline.atomic import TMP_PREFIX, fsync_dir, write_text
 from pipeline.config import digest as config_digest
 from pipeline.config import to_dict
 from pipeline.errors import BadInputError, UsageError, ValidationFailed
@@ -279,18 +279,6 @@ def _new_staging(run_dir: Path) -> Path:
         os.umask(umask)
         os.chmod(staging, 0o777 & ~umask)
     return staging
-
-
-def fsync_dir(directory: Path) -> None:
-    """Make a rename in `directory` durable."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 _RENAME_EXCHANGE = 2  # linux/fs.h

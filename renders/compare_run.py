@@ -62,7 +62,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -249,24 +249,35 @@ def _resize_linear(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(image, tuple(size), interpolation=cv2.INTER_AREA)
 
 
+def _window(items: Iterator, first: int, count: int, short: Callable[[int], str]) -> Iterator:
+    """Items first … first+count-1 of a stream (closed afterwards); BadInputError(short(n)) if it
+    ends after n items, before the last one."""
+    try:
+        index = 0
+        for item in items:
+            if index >= first:
+                yield item
+                if index + 1 >= first + count:
+                    return
+            index += 1
+        raise BadInputError(short(index))
+    finally:
+        items.close()
+
+
 def _video_frames(path: Path, first: int, count: int, size: tuple[int, int]) -> Iterator[np.ndarray]:
     """Linear float32 (h, w, 3) frames first … first+count-1 of the video, at `size`."""
     from pipeline.colourspace import srgb8_to_linear
     from pipeline.video import iter_frames
 
-    it = iter_frames(path)
+    frames = _window(iter_frames(path), first, count, lambda n: (
+        f"{path}: the video ended after {n} frames, before frame {first + count - 1}; "
+        "give the video the stage was made from"))
     try:
-        index = 0
-        for rgb8 in it:
-            if index >= first:
-                yield _resize_linear(srgb8_to_linear(rgb8), size)
-                if index + 1 >= first + count:
-                    return
-            index += 1
-        raise BadInputError(f"{path}: the video ended after {index} frames, before frame {first + count - 1}; "
-                            "give the video the stage was made from")
+        for rgb8 in frames:
+            yield _resize_linear(srgb8_to_linear(rgb8), size)
     finally:
-        it.close()
+        frames.close()
 
 
 def _mask_frames(path: Path | None, first: int, count: int, size: tuple[int, int]) -> Iterator[np.ndarray | None]:
@@ -276,21 +287,16 @@ def _mask_frames(path: Path | None, first: int, count: int, size: tuple[int, int
     if path is None:
         while True:
             yield None
-    it = iter_masks(path)
+    masks = _window(iter_masks(path), first, count, lambda n: (
+        f"{path}: only {n} masks, the comparison needs frame {first + count - 1}; "
+        "give the masks of the capture this stage came from"))
     try:
-        index = 0
-        for mask in it:
-            if index >= first:
-                if (mask.shape[1], mask.shape[0]) != tuple(size):
-                    mask = cv2.resize(mask.astype(np.float32), tuple(size), interpolation=cv2.INTER_AREA) >= 0.5
-                yield mask
-                if index + 1 >= first + count:
-                    return
-            index += 1
-        raise BadInputError(f"{path}: only {index} masks, the comparison needs frame {first + count - 1}; "
-                            "give the masks of the capture this stage came from")
+        for mask in masks:
+            if (mask.shape[1], mask.shape[0]) != tuple(size):
+                mask = cv2.resize(mask.astype(np.float32), tuple(size), interpolation=cv2.INTER_AREA) >= 0.5
+            yield mask
     finally:
-        it.close()
+        masks.close()
 
 
 def _json_value(v):

@@ -176,9 +176,9 @@ def test_unseen_part_is_mirrored_and_masks_gate_samples():
         only_r = _paint(p2w[k:k + 1], w2c[k:k + 1], np.where(np.arange(12)[:, None] == l_fore, 255, 0))[0][0]
         empty[k] = masks[k] & ~(only_r[..., 0] == 255)
     result = recover_textures(frames, empty, inputs, TextureConfig(size=32))
-    assert result.source["l_forearm"] in ("video", "mirrored from r_forearm")
-    if result.source["l_forearm"] == "mirrored from r_forearm":
-        np.testing.assert_array_equal(result.textures["l_forearm"], result.textures["r_forearm"])
+    assert result.observed_fraction["l_forearm"] == 0.0
+    assert result.source["l_forearm"] == "mirrored from r_forearm"
+    np.testing.assert_array_equal(result.textures["l_forearm"], result.textures["r_forearm"])
     # An empty mask everywhere gives no samples: every part falls back to the mean colour.
     none = recover_textures(frames, [np.zeros_like(m) for m in masks], inputs, TextureConfig(size=32))
     assert set(none.source.values()) == {"walker mean colour"}

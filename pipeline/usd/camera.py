@@ -8,6 +8,7 @@ from pxr import Gf, Usd, UsdGeom
 from pipeline.camera_model import CameraTrack, camera_from_usd
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
+from pipeline.usd.shot_info import read_resolution
 
 
 def _gf(m: np.ndarray) -> Gf.Matrix4d:
@@ -93,3 +94,12 @@ def read_camera(stage: Usd.Stage, width: int, height: int, frames: range) -> Cam
         width, height, np.stack(mats), np.asarray(focals, dtype=np.float64), h_aperture, h_offset, v_offset,
         (near, far),
     )
+
+
+def read_shot_camera(stage: Usd.Stage, frames: range) -> CameraTrack:
+    """/Shot/Camera at `frames` for the shot's own raster (WalkcapShotAPI resolution); what a
+    capture stage reads from preprocess. BadInputError when the stage has no resolution."""
+    res = read_resolution(stage)
+    if res is None:
+        raise BadInputError("the stage has no walkcap:shot:resolution on /Shot; run preprocess first")
+    return read_camera(stage, res[0], res[1], frames)

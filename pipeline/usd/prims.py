@@ -25,6 +25,10 @@ SYNTH_LAYERS: tuple[str, ...] = ("truth", "model")
 animation, gait) over the same model layer a capture writes."""
 
 TEXTURES_DIR = "textures"
+WALKER_MASKS = "masks/walker.mkv"
+"""Preprocess's walker mask per frame, relative to the run directory (read by the later stages)."""
+MOVER_MASKS = "masks/movers.mkv"
+"""Preprocess's mask of every mover per frame, relative to the run directory."""
 
 
 def part_mesh_path(part: str) -> str:

@@ -156,19 +156,24 @@ def read_motion(stage: Usd.Stage, frames: range, fps: float | None = None) -> Mo
     return Motion(fps or float(stage.GetTimeCodesPerSecond()), np.asarray(rots, dtype=np.float64), np.stack(trs))
 
 
+def skeleton_to_world(stage: Usd.Stage, frames: range) -> np.ndarray:
+    """(T, 4, 4) column-vector matrices of /Shot/Walker/Skel's local-to-world transform."""
+    prim = stage.GetPrimAtPath(prims.SKELETON)
+    cache = UsdGeom.XformCache()
+    out = []
+    for k in frames:
+        cache.SetTime(Usd.TimeCode(k))
+        out.append(np.array(cache.GetLocalToWorldTransform(prim)).T)
+    return np.stack(out)
+
+
 def root_track_world(stage: Usd.Stage, frames: range, motion: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The root joint of `motion` (read from `stage` at `frames`) in world space.
 
     Returns (skeleton_to_world (T, 4, 4), root position (T, 3), forward (T, 3): the root's local
     +X, the walker's facing direction).
     """
-    prim = stage.GetPrimAtPath(prims.SKELETON)
-    cache = UsdGeom.XformCache()
-    mats = []
-    for k in frames:
-        cache.SetTime(Usd.TimeCode(k))
-        mats.append(np.array(cache.GetLocalToWorldTransform(prim)).T)
-    to_world = np.stack(mats)
+    to_world = skeleton_to_world(stage, frames)
     root = np.einsum("tab,tb->ta", to_world[:, :3, :3], motion.translations[:, 0]) + to_world[:, :3, 3]
     forward = np.einsum("tab,tb->ta", to_world[:, :3, :3], quat_to_matrix(motion.rotations[:, 0])[:, :, 0])
     return to_world, root, forward

@@ -18,11 +18,12 @@ import shutil
 from pathlib import Path
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
+from pipeline.usd.prims import MOVER_MASKS, WALKER_MASKS
 
 STAGE_VERSION = 1
 BACKGROUND_FILE = "textures/background.png"
-MOVERS_FILE = "masks/movers.mkv"
-WALKER_FILE = "masks/walker.mkv"
+MOVERS_FILE = MOVER_MASKS
+WALKER_FILE = WALKER_MASKS
 WEAK_WALKING_SCORE = 0.1
 """Below this walking score (stages.preprocess.walker_select) the choice gets a warning: the
 synthetic and real walkers score 0.18-0.8, a 17-pixel blob on a crop that mostly misses the

@@ -18,13 +18,13 @@ from pipeline.runner import StageContext, StageOutcome, StageSpec
 
 STAGE_VERSION = 1
 PLOT_FILE = "report/recognize_similarity.png"
-MASK_FILE = "masks/walker.mkv"
 
 
 def run(ctx: StageContext) -> StageOutcome:
     """Recognize the walker's gait in `ctx.source` and author this stage's layer into `ctx.stage`."""
     from pipeline.errors import BadInputError
     from pipeline.mask_video import iter_stage_masks
+    from pipeline.usd.prims import WALKER_MASKS
     from schemas.gait import load_gait_prior
     from stages.recognize.config import RecognizeConfig
     from stages.recognize.core import recognize
@@ -40,13 +40,13 @@ def run(ctx: StageContext) -> StageOutcome:
     n = source.frame_count
     warnings: list[str] = []
     inputs = read_inputs(ctx.stage, range(n), source.scale_xy)
-    mask_path = ctx.run_dir / MASK_FILE
+    mask_path = ctx.run_dir / WALKER_MASKS
     masks = None
     if cfg.use_masks:
         if mask_path.is_file():
             masks = iter_stage_masks(mask_path, source.size)
         else:
-            warnings.append(f"no walker masks at {MASK_FILE}: data edges are taken inside the model walkers' "
+            warnings.append(f"no walker masks at {WALKER_MASKS}: data edges are taken inside the model walkers' "
                             "support region instead (more clutter)")
     bar = ctx.progress("recognize")
     try:

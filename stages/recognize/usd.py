@@ -25,8 +25,8 @@ from pxr import Usd
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
-from pipeline.usd.camera import read_camera
-from pipeline.usd.shot_info import author_gait, read_gait, read_resolution
+from pipeline.usd.camera import read_shot_camera
+from pipeline.usd.shot_info import author_gait, read_gait
 from pipeline.usd.walker import author_walker_animation, read_motion, root_track_world
 from schemas.body import DEFAULT_HEIGHT_M, Body
 from schemas.kinematics import root_heading, sagittal_to_local_rotations
@@ -58,11 +58,7 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float]) 
 
     `scale_xy` takes full-raster pixels (the stage's camera) to processing-raster pixels.
     """
-    res = read_resolution(stage)
-    if res is None:
-        raise BadInputError("the stage has no walkcap:shot:resolution on /Shot; run preprocess first")
-    width, height = res
-    camera = read_camera(stage, width, height, frames)
+    camera = read_shot_camera(stage, frames)
     try:
         motion = read_motion(stage, frames)
     except ValueError as exc:

@@ -19,7 +19,6 @@ from __future__ import annotations
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
 STAGE_VERSION = 1
-MASK_FILE = "masks/walker.mkv"
 
 
 def run(ctx: StageContext) -> StageOutcome:
@@ -27,6 +26,7 @@ def run(ctx: StageContext) -> StageOutcome:
     from pipeline.errors import BadInputError
     from pipeline.images import write_rgb8
     from pipeline.mask_video import iter_stage_masks
+    from pipeline.usd.prims import WALKER_MASKS
     from stages.texture.config import TextureConfig
     from stages.texture.core import recover_textures
     from stages.texture.usd import (
@@ -41,12 +41,12 @@ def run(ctx: StageContext) -> StageOutcome:
     n = source.frame_count
     warnings: list[str] = []
     inputs = read_inputs(ctx.stage, range(n), source.scale_xy, source.size, cfg)
-    mask_path = ctx.run_dir / MASK_FILE
+    mask_path = ctx.run_dir / WALKER_MASKS
     masks = None
     if mask_path.is_file():
         masks = iter_stage_masks(mask_path, source.size)
     else:
-        warnings.append(f"no walker masks at {MASK_FILE}: textures sampled wherever the model is "
+        warnings.append(f"no walker masks at {WALKER_MASKS}: textures sampled wherever the model is "
                         "(a pose error paints the background onto the walker)")
     bar = ctx.progress("texture")
     try:

@@ -21,8 +21,8 @@ from pxr import Usd, UsdGeom, UsdSkel
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
-from pipeline.usd.camera import read_camera
-from pipeline.usd.shot_info import author_gait, read_gait, read_resolution
+from pipeline.usd.camera import read_shot_camera
+from pipeline.usd.shot_info import author_gait, read_gait
 from pipeline.usd.walker import author_part_materials, read_motion, root_track_world
 from schemas.body import JOINT_INDEX, JOINT_NAMES
 from schemas.geometry import PartMesh
@@ -31,12 +31,9 @@ from stages.texture.atlas import part_atlas
 from stages.texture.config import TextureConfig
 from stages.texture.core import TextureInputs, TextureResult
 
-TEXTURE_DIR = "textures"
-
-
 def texture_file(part: str) -> str:
     """A part's texture, relative to the run directory."""
-    return f"{TEXTURE_DIR}/{part}.png"
+    return f"{prims.TEXTURES_DIR}/{part}.png"
 
 
 def _mirror() -> tuple[int, ...]:
@@ -83,10 +80,7 @@ def read_part_meshes(stage: Usd.Stage) -> list[PartMesh]:
 def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], image_size: tuple[int, int],
                 cfg: TextureConfig) -> TextureInputs:
     """The tracked walker and the camera at `frames`, in the processing raster's pixels."""
-    res = read_resolution(stage)
-    if res is None:
-        raise BadInputError("the stage has no walkcap:shot:resolution on /Shot; run preprocess first")
-    camera = read_camera(stage, res[0], res[1], frames)
+    camera = read_shot_camera(stage, frames)
     try:
         motion = read_motion(stage, frames)
     except ValueError as exc:

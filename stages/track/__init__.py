@@ -26,7 +26,6 @@ from pipeline.runner import StageContext, StageOutcome, StageSpec
 STAGE_VERSION = 2
 """2: hypothesis search (local phase, limb grids) before the refinement; part widths measured
 on the mask and authored as the part meshes."""
-MASK_FILE = "masks/walker.mkv"
 
 
 def run(ctx: StageContext) -> StageOutcome:
@@ -35,6 +34,7 @@ def run(ctx: StageContext) -> StageOutcome:
 
     from pipeline.errors import BadInputError
     from pipeline.mask_video import iter_stage_masks
+    from pipeline.usd.prims import WALKER_MASKS
     from stages.track.config import TrackConfig
     from stages.track.core import track
     from stages.track.shape import PART_GROUP, WIDTH_GROUPS
@@ -45,12 +45,12 @@ def run(ctx: StageContext) -> StageOutcome:
     n = source.frame_count
     warnings: list[str] = []
     inputs = read_inputs(ctx.stage, range(n), source.scale_xy, source.size)
-    mask_path = ctx.run_dir / MASK_FILE
+    mask_path = ctx.run_dir / WALKER_MASKS
     masks = None
     if mask_path.is_file():
         masks = iter_stage_masks(mask_path, source.size)
     else:
-        warnings.append(f"no walker masks at {MASK_FILE}: tracking on brightness alone (it drifts)")
+        warnings.append(f"no walker masks at {WALKER_MASKS}: tracking on brightness alone (it drifts)")
     bar = ctx.progress("track")
     try:
         result = track(source.frames(), masks, inputs.core, cfg, progress=bar.update)

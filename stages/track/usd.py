@@ -33,8 +33,8 @@ from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
-from pipeline.usd.camera import read_camera
-from pipeline.usd.shot_info import author_gait, read_gait, read_resolution
+from pipeline.usd.camera import read_shot_camera
+from pipeline.usd.shot_info import author_gait, read_gait
 from pipeline.usd.walker import (
     author_walker_animation,
     bind_matrices,
@@ -96,10 +96,7 @@ def planar_angles(rotations: np.ndarray, heading: np.ndarray) -> np.ndarray:
 
 def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float], image_size: tuple[int, int]) -> TrackStageInputs:
     """Read the camera, root track, posture and gait at `frames` (time codes)."""
-    res = read_resolution(stage)
-    if res is None:
-        raise BadInputError("the stage has no walkcap:shot:resolution on /Shot; run preprocess first")
-    camera = read_camera(stage, res[0], res[1], frames)
+    camera = read_shot_camera(stage, frames)
     try:
         motion = read_motion(stage, frames)
     except ValueError as exc:
