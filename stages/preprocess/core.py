@@ -40,8 +40,14 @@ from stages.preprocess.movers import blobs, mover_mask, previous_in_frame
 from stages.preprocess.placement import Placement, place_walker
 from stages.preprocess.pursuit import HeadTorsoPursuit
 from stages.preprocess.registration import poor_frames, register_frames
+from stages.preprocess.silhouette import solid_silhouette
 from stages.preprocess.types import CameraMotion, Mosaic, Pursuit, WalkerTrack
-from stages.preprocess.walker_select import MoverTracker, mark_partial_views, walker_mask
+from stages.preprocess.walker_select import (
+    MoverTracker,
+    mark_partial_views,
+    mark_shrunken_views,
+    walker_mask,
+)
 
 Progress = Callable[[int, int], None]
 _WORKERS = 2
@@ -137,17 +143,24 @@ def pursue_walker(
     cfg: PreprocessConfig,
     write_mask: Callable[[np.ndarray], None],
     progress: Progress | None = None,
-) -> Pursuit:
-    """Pass 4: the walker's own mask of every frame (to `write_mask`) and the head+torso pursuit."""
+) -> tuple[Pursuit, np.ndarray]:
+    """Pass 4: the walker's own mask of every frame (to `write_mask`), the head+torso pursuit,
+    and the (T,) mask areas in pixels."""
     pursuit = HeadTorsoPursuit(track, cfg.pursuit)
     n = len(track.present)
+    areas = np.zeros(n, np.int64)
     for k, (frame, movers) in enumerate(zip(frames, mover_masks, strict=True)):
-        mine = walker_mask(movers, blobs(movers, k), track, k) if track.present[k] else np.zeros_like(movers)
+        if track.present[k]:
+            mine = solid_silhouette(walker_mask(movers, blobs(movers, k), track, k),
+                                    cfg.walker.solid_close_frac, cfg.walker.solid_hole_frac)
+        else:
+            mine = np.zeros_like(movers)
+        areas[k] = np.count_nonzero(mine)
         write_mask(mine)
         pursuit.update(k, frame, mine)
         if progress is not None:
             progress(k + 1, n)
-    return pursuit.result()
+    return pursuit.result(), areas
 
 
 def _torso_pixels(track: WalkerTrack, pursuit: Pursuit, torso_centre: float) -> np.ndarray:
@@ -246,7 +259,7 @@ def preprocess(
     # One progress line at a time: while the final mosaic runs alongside, it reports for both.
     pursuit_bar = None if overlap else bar("pursuit")
 
-    def walker_pass() -> Pursuit:
+    def walker_pass() -> tuple[Pursuit, np.ndarray]:
         with masks.walker_writer() as out:
             return pursue_walker(frames(), masks.movers_reader(), track, cfg, out.write, pursuit_bar)
 
@@ -257,8 +270,9 @@ def preprocess(
         if overlap:
             mosaic = build_mosaic(frames(), motion, cfg.mosaic, masks.movers_reader(),
                                   bar("pursuit and mosaic, movers out"), frame_size=size)
-        pursuit = pursuit_job.result()
+        pursuit, areas = pursuit_job.result()
     lap("pursuit and final mosaic")
+    track = mark_shrunken_views(track, areas, fps)
     fit, placement, depth, corners = place(measured, provisional, mosaic, track, pursuit, size, height_m, cfg)
     lap("camera and placement")
     return PreprocessResult(measured, mosaic, track, pursuit, fit, placement, depth, corners,

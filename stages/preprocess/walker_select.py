@@ -708,6 +708,37 @@ def mark_partial_views(track: WalkerTrack, fps: float, tolerance: float = 0.15, 
     return dataclasses.replace(track, fully_visible=visible, notes=notes)
 
 
+def mark_shrunken_views(track: WalkerTrack, areas: np.ndarray, fps: float, tolerance: float = 0.35,
+                        window_s: float = 1.0) -> WalkerTrack:
+    """`track` with frames whose walker mask is much smaller than around them no longer marked
+    fully visible: scenery in front of part of the walker that leaves the box's height alone
+    (a tree trunk hiding her front leg and arm), or a frame whose mask mostly failed. A walking
+    silhouette's area swings by about ±20 % over a cycle (on the Sports2D clip the smallest
+    unoccluded frame has 0.72 of the local median), so a drop below 1 − `tolerance` of the
+    median over the present frames within ±`window_s` is a partial view, not a gait phase.
+
+    Args:
+        track: the chosen walker.
+        areas: (T,) pixels of the walker's own mask per frame (0 where absent).
+        fps: frame rate.
+    """
+    import dataclasses
+
+    areas = np.asarray(areas, dtype=np.float64)
+    present = np.flatnonzero(track.present & (areas > 0))
+    visible = track.fully_visible.copy()
+    half = max(1, int(round(window_s * fps)))
+    for k in np.flatnonzero(visible):
+        near = present[np.abs(present - k) <= half]
+        if near.size and areas[k] < (1.0 - tolerance) * np.median(areas[near]):
+            visible[k] = False
+    hidden = int(track.fully_visible.sum() - visible.sum())
+    if not hidden:
+        return track
+    notes = (*track.notes, f"{hidden} frame(s) show the walker partly hidden (mask much smaller than around them)")
+    return dataclasses.replace(track, fully_visible=visible, notes=notes)
+
+
 def walking_direction(track: WalkerTrack) -> int:
     """+1 when the walker moves towards +x in the reference frame, -1 towards -x (0: none)."""
     return int(track.direction)
