@@ -59,6 +59,6 @@ def test_real_capture_resynthesises_the_clip(shared_data, tmp_path):
     result = compare_stage(run / "walker.usda", video, frames=range(seen[0], seen[-1] + 1))
     m = _medians(result, "fully_visible")
     print(f"\nSports2D capture vs the clip, fully visible frames: {m}")
-    assert m["psnr"] >= 30.0  # target 30 dB: measured 30.58
-    assert m["psnr_walker_box"] >= 23.0  # target 24 dB: measured 23.74
-    assert m["iou"] >= 0.70  # target 0.75: measured 0.712
+    assert m["psnr"] >= 30.0  # target 30 dB: measured 30.72
+    assert m["psnr_walker_box"] >= 23.0  # target 24 dB: measured 23.79
+    assert m["iou"] >= 0.75  # target 0.75: measured 0.761

@@ -62,11 +62,11 @@ def test_track_improves_the_silhouette_on_sports2d(shared_data, tmp_path):
     print(f"\nsports2d track: IoU {q['iou_before_median']:.3f} -> {q['iou_median']:.3f} over "
           f"{q['tracked_fraction']:.0%} of the frames; residual {q['residual_px_median']:.2f} px")
     assert q["tracked_fraction"] > 0.3  # the walker is whole and its mask sane in about 40 % of the clip
-    # Recognition alone: 0.53. Tracking with the limb and phase searches and her own part
-    # widths: 0.71 (0.64 before them). The issue asks 0.75; the mask itself caps it (about a
-    # tenth of her torso is missing from it where her clothes match the wall and the lawn, and
-    # in frames 39-52 a tree trunk hides part of her legs).
-    assert q["iou_median"] >= 0.70
+    # Recognition alone: 0.56. Tracking with the limb and phase searches and her own part
+    # widths: 0.76 (the issue asks 0.75). It was 0.71 while her mask had gaps where her clothes
+    # match the wall and the lawn, and while frames 39-44, where a tree trunk hides her front
+    # half, counted as fully visible (preprocess's solid silhouette and shrunken-mask check).
+    assert q["iou_median"] >= 0.75
     assert q["iou_median"] > q["iou_before_median"] + 0.15
     # Her T-shirt and hair are wider than the 1.70 m body model's torso and head.
     assert q["width_scale_torso"] > 1.15 and q["width_scale_head"] > 1.05
