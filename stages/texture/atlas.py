@@ -53,29 +53,34 @@ def part_atlas(mesh: PartMesh, size: int) -> PartAtlas:
     # Texel-space coordinates with (column, row) of centres at integers + ½.
     tx = uv[:, 0] * size
     ty = (1.0 - uv[:, 1]) * size
+    # Every triangle's bounding box of texel centres, as (triangle, texel) pairs in one pass;
+    # where triangles overlap (shared edges), the later triangle owns the texel.
+    tri = np.asarray(mesh.triangles, dtype=np.int64).reshape(-1, 3)
+    xs, ys = tx[tri], ty[tri]  # (F, 3)
+    det = (xs[:, 1] - xs[:, 0]) * (ys[:, 2] - ys[:, 0]) - (xs[:, 2] - xs[:, 0]) * (ys[:, 1] - ys[:, 0])
+    c0 = np.maximum(np.floor(xs.min(axis=1) - 0.5), 0).astype(np.int64)
+    c1 = np.minimum(np.ceil(xs.max(axis=1) - 0.5), size - 1).astype(np.int64)
+    r0 = np.maximum(np.floor(ys.min(axis=1) - 0.5), 0).astype(np.int64)
+    r1 = np.minimum(np.ceil(ys.max(axis=1) - 0.5), size - 1).astype(np.int64)
+    ok = (np.abs(det) >= 1e-14) & (c1 >= c0) & (r1 >= r0)  # degenerate in texture space: none in ours
+    ncol = np.where(ok, c1 - c0 + 1, 0)
+    count = ncol * np.where(ok, r1 - r0 + 1, 0)
+    f = np.repeat(np.arange(len(tri)), count)
+    j = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)  # index within the box
+    cc = c0[f] + j % ncol[f]
+    rr = r0[f] + j // ncol[f]
+    px, py = cc + 0.5, rr + 0.5
+    x, y, d = xs[f], ys[f], det[f]
+    l1 = ((px - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (py - y[:, 0])) / d
+    l2 = ((x[:, 1] - x[:, 0]) * (py - y[:, 0]) - (px - x[:, 0]) * (y[:, 1] - y[:, 0])) / d
+    l0 = 1.0 - l1 - l2
+    inside = (l0 >= -_INSIDE_EPS) & (l1 >= -_INSIDE_EPS) & (l2 >= -_INSIDE_EPS)
+    idx, f = (rr * size + cc)[inside], f[inside]
     owner = np.full(size * size, -1, dtype=np.int64)
+    np.maximum.at(owner, idx, f)
+    last = owner[idx] == f
     bary = np.zeros((size * size, 3))
-    for f, (a, b, c) in enumerate(np.asarray(mesh.triangles)):
-        xs = np.array([tx[a], tx[b], tx[c]])
-        ys = np.array([ty[a], ty[b], ty[c]])
-        det = (xs[1] - xs[0]) * (ys[2] - ys[0]) - (xs[2] - xs[0]) * (ys[1] - ys[0])
-        if abs(det) < 1e-14:  # degenerate in texture space (none in our meshes; be safe)
-            continue
-        c0 = max(int(np.floor(xs.min() - 0.5)), 0)
-        c1 = min(int(np.ceil(xs.max() - 0.5)), size - 1)
-        r0 = max(int(np.floor(ys.min() - 0.5)), 0)
-        r1 = min(int(np.ceil(ys.max() - 0.5)), size - 1)
-        if c1 < c0 or r1 < r0:
-            continue
-        cc, rr = np.meshgrid(np.arange(c0, c1 + 1), np.arange(r0, r1 + 1))
-        px, py = cc.ravel() + 0.5, rr.ravel() + 0.5
-        l1 = ((px - xs[0]) * (ys[2] - ys[0]) - (xs[2] - xs[0]) * (py - ys[0])) / det
-        l2 = ((xs[1] - xs[0]) * (py - ys[0]) - (px - xs[0]) * (ys[1] - ys[0])) / det
-        l0 = 1.0 - l1 - l2
-        inside = (l0 >= -_INSIDE_EPS) & (l1 >= -_INSIDE_EPS) & (l2 >= -_INSIDE_EPS)
-        idx = (rr.ravel() * size + cc.ravel())[inside]
-        owner[idx] = f
-        bary[idx] = np.stack([l0, l1, l2], axis=1)[inside]
+    bary[idx[last]] = np.stack([l0[inside][last], l1[inside][last], l2[inside][last]], axis=1)
     covered = np.flatnonzero(owner >= 0)
     tris = np.asarray(mesh.triangles)[owner[covered]]
     pts = np.asarray(mesh.points, dtype=np.float64)

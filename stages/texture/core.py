@@ -111,21 +111,70 @@ _REMAP_ROW = 4096
 
 class _Texels:
     """Every part's texels in one array (part after part), so a frame is a few array operations
-    rather than a loop over parts (float32: micrometres at walker scale)."""
+    rather than a loop over parts (float32: micrometres at walker scale). Coordinates are kept
+    as rows (3, M): each per-part transform is then one small matrix product over contiguous
+    rows, and each coordinate a contiguous vector for the elementwise steps."""
 
     def __init__(self, atlases: tuple[PartAtlas, ...]):
         self.offsets = np.concatenate([[0], np.cumsum([len(a.texel) for a in atlases])]).astype(np.int64)
-        self.points = np.concatenate([a.points for a in atlases]).astype(np.float32)
-        self.normals = np.concatenate([a.normals for a in atlases]).astype(np.float32)
-        self.part = np.repeat(np.arange(len(atlases)), np.diff(self.offsets))
+        self.points = np.ascontiguousarray(np.concatenate([a.points for a in atlases]).T, dtype=np.float32)
+        self.normals = np.ascontiguousarray(np.concatenate([a.normals for a in atlases]).T, dtype=np.float32)
+        self.part = np.repeat(np.arange(len(atlases), dtype=np.int16), np.diff(self.offsets))
         self.count = int(self.offsets[-1])
 
 
+def nearest_other_depth(pix: np.ndarray, part: np.ndarray, depth: np.ndarray, box: tuple[int, int],
+                        n_parts: int, select: np.ndarray | None = None) -> np.ndarray:
+    """Per sample, the depth of the nearest surface of ANOTHER part on its pixel (inf: none).
+
+    Args:
+        pix: (n,) int64 flat pixel indices (row · width + column) into a (height, width) box.
+        part: (n,) integer part index of each sample, in [0, n_parts).
+        depth: (n,) float32 depths (metres, > 0).
+        box: (width, height) of the pixel box.
+        n_parts: number of parts.
+        select: (m,) int64 indices of the samples to answer for (None: all); every sample
+            still goes into the z-buffers.
+
+    Returns:
+        (m,) float32 (or (n,) without `select`).
+
+    One z-buffer per part: the nearest sample of each part per pixel, closed by a 3×3 minimum
+    filter (so a one-pixel gap in a near part does not let a far sample show through it), then
+    per pixel the nearest and second-nearest of the parts' depths; a sample is compared with
+    the nearest part that is not its own: the second-nearest where its own part is the
+    nearest (equal depths: either way the same value), else the nearest.
+    """
+    bw, bh = box
+    # The parts' z-buffers stacked vertically, each followed by a row of +inf: for a minimum
+    # filter, +inf beyond an edge is the same as replicating the edge, so ONE erode of the
+    # stack filters every part as if alone.
+    stride = (bh + 1) * bw
+    flat = part.astype(np.int64) * stride + pix
+    zbuf = np.full(n_parts * stride, np.inf, dtype=np.float32)
+    np.minimum.at(zbuf, flat, depth.astype(np.float32))
+    zbuf = cv2.erode(zbuf.reshape(n_parts * (bh + 1), bw), np.ones((3, 3), np.uint8),
+                     borderType=cv2.BORDER_REPLICATE).reshape(n_parts, stride)
+    first = zbuf[0].copy()
+    second = np.full(stride, np.inf, dtype=np.float32)
+    larger = np.empty_like(first)
+    for p in range(1, n_parts):  # running smallest and second smallest over the parts
+        np.maximum(first, zbuf[p], out=larger)
+        np.minimum(second, larger, out=second)
+        np.minimum(first, zbuf[p], out=first)
+    if select is not None:
+        pix, flat = pix[select], flat[select]
+    nearest = first[pix]
+    return np.where(zbuf.reshape(-1)[flat] == nearest, second[pix], nearest)
+
+
 def _frame_samples(
-    inputs: TextureInputs, texels: _Texels, k: int, cfg: TextureConfig, cos_min: float
+    inputs: TextureInputs, texels: _Texels, k: int, cfg: TextureConfig, cos_min: float,
+    mask: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(texel indices (n,) into `texels`, processing-pixel positions (n, 2), view cosines (n,))
-    of the texels frame k shows: in view, facing the camera and not hidden by another part."""
+    """(texel indices (n,) into `texels`, processing-pixel positions (n, 2) float64, view cosines
+    (n,) float32) of the texels frame k shows: in view, facing the camera within the view
+    angle, not hidden by another part, and (given a bool (H, W) `mask`) on a mask pixel."""
     w, h = inputs.image_size
     # Everything in camera space (one matrix per part): the camera sits at the origin, so the
     # direction to it from a point is minus the point.
@@ -134,43 +183,46 @@ def _frame_samples(
     nrm = np.empty_like(texels.normals)
     for p in range(len(inputs.atlases)):
         sl = slice(texels.offsets[p], texels.offsets[p + 1])
-        pts[sl] = texels.points[sl] @ mats[p, :3, :3].T + mats[p, :3, 3]
-        nrm[sl] = texels.normals[sl] @ mats[p, :3, :3].T
-    dot = -np.einsum("na,na->n", nrm, pts)
-    cand = np.flatnonzero(dot > 0.0)
-    pc = pts[cand]
-    cos = dot[cand] / np.maximum(np.sqrt(np.einsum("na,na->n", pc, pc)), 1e-12)
-    depth = -pc[:, 2]
-    safe = np.where(depth > 1e-9, depth, 1e-9)
+        np.matmul(mats[p, :3, :3], texels.points[:, sl], out=pts[:, sl])
+        pts[:, sl] += mats[p, :3, 3:4]
+        np.matmul(mats[p, :3, :3], texels.normals[:, sl], out=nrm[:, sl])
+    px, py, pz = pts
+    dot = nrm[0] * px
+    dot += nrm[1] * py
+    dot += nrm[2] * pz
+    cand = np.flatnonzero(dot < 0.0)  # facing the camera: -n·p > 0
+    x, y, depth = px[cand], py[cand], -pz[cand]
     fx, fy = inputs.focal_px[k]
     cx, cy = inputs.principal_px
-    xy = np.stack([cx + fx * pc[:, 0] / safe, cy - fy * pc[:, 1] / safe], axis=1).astype(np.float64)
-    inside = (depth > 0) & (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
-    cand, xy, depth, cos = cand[inside], xy[inside], depth[inside], cos[inside]
+    safe = np.maximum(depth, np.float32(1e-9))
+    u = cx + fx * x / safe  # float64 (fx is)
+    v = cy - fy * y / safe
+    inside = (depth > 0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    if not inside.all():  # usually the whole walker is in the frame
+        cand, x, y, depth, u, v = cand[inside], x[inside], y[inside], depth[inside], u[inside], v[inside]
     if not len(cand):
-        return cand, xy, cos
+        return cand, np.zeros((0, 2)), np.zeros(0, np.float32)
+    norm = x * x
+    norm += y * y
+    norm += depth * depth
+    cos = -dot[cand] / np.maximum(np.sqrt(norm), np.float32(1e-12))
+    col, row = u.astype(np.int64), v.astype(np.int64)
+    # Every facing texel in view can hide another; only those that pass the view-angle and
+    # mask tests need the occlusion test.
+    want = cos >= cos_min
+    if mask is not None:
+        want &= mask.reshape(-1)[row * w + col]
     # Occlusion by OTHER parts only (a convex part's front-facing texels never hide each other,
     # and comparing a part with itself would make an obliquely seen part hide its own far
-    # texels): one z-buffer per part over the walker's box, the nearest and second-nearest part
-    # per pixel, and each texel tested against the nearest part that is not its own.
-    n_parts = len(inputs.atlases)
-    col, row = xy[:, 0].astype(np.int64), xy[:, 1].astype(np.int64)
+    # texels), over the walker's box.
     x0, y0 = int(col.min()), int(row.min())
     bw, bh = int(col.max()) - x0 + 1, int(row.max()) - y0 + 1
     pix = (row - y0) * bw + (col - x0)
     part = texels.part[cand]
-    zbuf = np.full(n_parts * bh * bw, np.inf, dtype=np.float32)
-    np.minimum.at(zbuf, part * (bh * bw) + pix, depth.astype(np.float32))
-    zbuf = zbuf.reshape(n_parts, bh, bw)
-    kernel = np.ones((3, 3), np.uint8)
-    for p in np.unique(part):
-        zbuf[p] = cv2.erode(zbuf[p], kernel, borderType=cv2.BORDER_REPLICATE)
-    zbuf = zbuf.reshape(n_parts, bh * bw)
-    nearest_part = np.argmin(zbuf, axis=0)
-    two = np.partition(zbuf, 1, axis=0) if n_parts > 1 else np.concatenate([zbuf, zbuf])
-    occluder = np.where(nearest_part[pix] == part, two[1, pix], two[0, pix])
-    keep = (depth <= occluder + cfg.occlusion_tolerance_m) & (cos >= cos_min)
-    return cand[keep], xy[keep], cos[keep]
+    sel = np.flatnonzero(want)
+    occluder = nearest_other_depth(pix, part, depth, (bw, bh), len(inputs.atlases), sel)
+    sel = sel[depth[sel] <= occluder + cfg.occlusion_tolerance_m]
+    return cand[sel], np.stack([u[sel], v[sel]], axis=1), cos[sel]
 
 
 def _bilinear_linear(frame: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -227,8 +279,7 @@ def recover_textures(
     w, h = inputs.image_size
     cos_min = float(np.cos(np.radians(cfg.max_view_angle_deg)))
     texels = _Texels(inputs.atlases)
-    weight = np.zeros(texels.count)
-    colour = np.zeros((texels.count, 3))
+    sums = np.zeros((4, texels.count))  # per texel: sum of weights, then of weight × R, G, B
     frames_used = np.zeros(len(inputs.atlases), dtype=np.int64)
     samples = np.zeros(n, dtype=np.int64)
     erode = np.ones((2 * cfg.mask_erosion_px + 1,) * 2, np.uint8) if cfg.mask_erosion_px else None
@@ -252,23 +303,25 @@ def recover_textures(
             if progress:
                 progress(k + 1, n)
             continue
-        idx, xy, cos = _frame_samples(inputs, texels, k, cfg, cos_min)
-        if mask is not None and len(idx):
-            inside = mask[xy[:, 1].astype(np.int64), xy[:, 0].astype(np.int64)]
-            idx, xy, cos = idx[inside], xy[inside], cos[inside]
+        idx, xy, cos = _frame_samples(inputs, texels, k, cfg, cos_min, mask)
         if len(idx):
             rgb = _bilinear_linear(frame, xy).astype(np.float64)
             boost = cfg.anchor_weight if k in inputs.anchor_frames else 1.0
             wgt = boost * cos.astype(np.float64) ** cfg.view_weight_power
-            weight += np.bincount(idx, wgt, minlength=texels.count)
+            # A frame gives a texel at most one sample (idx has no repeats): each sum grows by
+            # exactly this frame's term, and only this frame's texels are touched.
+            np.add.at(sums[0], idx, wgt)
             for c in range(3):
-                colour[:, c] += np.bincount(idx, wgt * rgb[:, c], minlength=texels.count)
-            frames_used += np.bincount(texels.part[idx], minlength=len(inputs.atlases)) > 0
+                np.add.at(sums[c + 1], idx, wgt * rgb[:, c])
+            # idx is ascending and the parts' texels are contiguous: a part has samples where
+            # its slice of idx is not empty.
+            frames_used += np.diff(np.searchsorted(idx, texels.offsets)) > 0
             samples[k] = len(idx)
         if progress:
             progress(k + 1, n)
     if k + 1 != n:
         raise ValueError(f"got {k + 1} frames, the stage describes {n}")
+    weight, colour = sums[0], np.ascontiguousarray(sums[1:].T)
     walker_mean = colour.sum(axis=0) / weight.sum() if weight.sum() > 0 else None
     return _finish(inputs, cfg, texels, weight, colour, frames_used, samples, walker_mean)
 

@@ -31,6 +31,7 @@ from stages.texture.atlas import part_atlas
 from stages.texture.config import TextureConfig
 from stages.texture.core import TextureInputs, TextureResult
 
+
 def texture_file(part: str) -> str:
     """A part's texture, relative to the run directory."""
     return f"{prims.TEXTURES_DIR}/{part}.png"
