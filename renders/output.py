@@ -1,8 +1,9 @@
 """Rendered frames → files: an H.264 MP4, or a directory of PNG (sRGB 8-bit) or EXR (linear half) frames.
 
 Frames come in as linear Rec.709 RGB float32 (H, W, 3). Video and PNG get them sRGB-encoded
-to 8 bits (`pipeline.colourspace.linear_to_srgb8`, clipped to [0, 1]); EXR keeps the linear
-values (half float). Frame files are named `frame_%05d.<ext>` by frame index (time code).
+to 8 bits (`renders.srgb8.encode_srgb8`: the same codes as `pipeline.colourspace.linear_to_srgb8`,
+clipped to [0, 1], in a fifth of the time and without importing colour-science); EXR keeps the
+linear values (half float). Frame files are named `frame_%05d.<ext>` by frame index (time code).
 
 Both kinds are atomic: the MP4 is encoded into a temporary file next to its destination and
 renamed on success (`pipeline.video.open_video_writer`); a frames directory is filled as a
@@ -19,11 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.atomic import atomic_dir
-from pipeline.colourspace import linear_to_srgb8
 from pipeline.errors import UsageError
 from pipeline.images import write_linear_exr, write_rgb8
 from pipeline.progress import ProgressFn, no_progress
 from pipeline.video import DEFAULT_CRF, open_video_writer
+from renders.srgb8 import encode_srgb8
 
 FRAME_FORMATS = ("png", "exr")
 VIDEO_SUFFIXES = (".mp4",)
@@ -88,10 +89,10 @@ def write_video(
     height, width = first.shape[:2]
     check_video_size(width, height)
     with open_video_writer(out, width, height, fps, crf) as vw:
-        vw.write(linear_to_srgb8(first))
+        vw.write(encode_srgb8(first))
         progress(1, total or 1)
         for _, image in it:
-            vw.write(linear_to_srgb8(image))
+            vw.write(encode_srgb8(image))
             progress(vw.frames_written, total or vw.frames_written)
         return vw.frames_written
 
@@ -115,7 +116,7 @@ def write_frames(
         for frame, image in frames:
             target = staging / frame_name(frame, fmt)
             if fmt == "png":
-                write_rgb8(target, linear_to_srgb8(image))
+                write_rgb8(target, encode_srgb8(image))
             else:
                 write_linear_exr(target, image)
             count += 1

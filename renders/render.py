@@ -207,7 +207,7 @@ class FrameRender:
             "spp": self.spp,
             "frames": [self.frames.start, self.frames.stop],
             "seed": "frame index",
-            "integrator": "path, max_depth 1 (unlit: emitted texture only)",
+            "integrator": "direct, emitter samples 0 (unlit: emitted texture only)",
         }
 
     def _apply_threads(self) -> None:

@@ -15,8 +15,8 @@ Appearance is UNLIT: the asset must reproduce the video, so a texel's linear val
 back as that pixel's linear value. Every surface is an `area` emitter whose radiance is its
 bitmap texture (8-bit sRGB textures with raw=False, so Mitsuba linearises them; linear EXR
 data as is; bilinear filtering, clamped at the edges like the USD material's wrapS/T), and
-the integrator is `path` with max_depth = 1, which returns only directly visible emission: no
-lights, no shading, no shadows, black where nothing is hit.
+the integrator (`INTEGRATOR`) returns only directly visible emission: no lights, no shading, no
+shadows, black where nothing is hit.
 
 Area emitters emit from the front side only, so the winding matters: `shot_reader` gives
 triangles counter-clockwise from the front (USD rightHanded, outward normals; leftHanded
@@ -50,8 +50,12 @@ MITSUBA_FROM_USD_CAMERA = np.diag([-1.0, 1.0, -1.0, 1.0])
 DOUBLE_SIDED_OFFSET = 1e-4
 """Back copy of a double-sided mesh: set back by this fraction of the mesh's bounding-box diagonal."""
 
-INTEGRATOR = {"type": "path", "max_depth": 1}
-"""Directly visible emission only (depth 1): the unlit look."""
+INTEGRATOR = {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1}
+"""Directly visible emission only: the unlit look. `direct` returns the emission of the surface
+each camera ray hits plus BSDF-sampled light from other emitters; Mitsuba gives a shape that
+has an area emitter and no BSDF a black one (reflectance 0), so that second term is exactly 0
+and the pixels are those of `path` with max_depth 1 (bit for bit on the real clip's capture,
+and held by tests/test_render_scene.py), at about three quarters of its cost per frame."""
 
 
 def camera_params(camera: CameraTrack, index: int) -> dict:

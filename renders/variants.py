@@ -76,7 +76,7 @@ def _run_probe(variant: str, timeout_s: float) -> VariantProbe:
     try:
         done = subprocess.run(
             [sys.executable, "-c", _PROBE_SCRIPT, variant],
-            capture_output=True, text=True, timeout=timeout_s,
+            capture_output=True, text=True, timeout=timeout_s, check=False,
         )
     except subprocess.TimeoutExpired:
         return VariantProbe(variant, False, f"the probe did not finish in {timeout_s:.0f} s")

@@ -95,7 +95,7 @@ def test_interrupted_render_leaves_no_output(stage_path, tmp_path, monkeypatch):
     from renders import output
 
     calls = {"n": 0}
-    real = output.linear_to_srgb8
+    real = output.encode_srgb8
 
     def failing(image):
         calls["n"] += 1
@@ -103,7 +103,7 @@ def test_interrupted_render_leaves_no_output(stage_path, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(image)
 
-    monkeypatch.setattr(output, "linear_to_srgb8", failing)
+    monkeypatch.setattr(output, "encode_srgb8", failing)
     for out in (tmp_path / "v.mp4", tmp_path / "frames"):
         calls["n"] = 0
         assert main(["render", str(stage_path), "-o", str(out), "--spp", "1", "--variant", "scalar_rgb"]) == 130

@@ -16,10 +16,23 @@ from pipeline.usd.materials import author_texture_material, bind_material
 from pipeline.usd.stage import open_stage
 from renders import variants
 from renders.render import render_frames
-from renders.scene import camera_params, emitter_dict, load_scene, mesh_layout, scene_dict
+from renders.scene import (
+    camera_params,
+    emitter_dict,
+    load_scene,
+    mesh_layout,
+    scene_dict,
+)
 from renders.shot_reader import ShotData, Surface, flat_texture, read_shot
 from tests.support.stages import make_stage
-from tests.test_render_helpers import facing_square, fast_variants, new_stage, quad, save, texture_material
+from tests.test_render_helpers import (
+    facing_square,
+    fast_variants,
+    new_stage,
+    quad,
+    save,
+    texture_material,
+)
 
 QUAD_ST = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 
@@ -54,7 +67,7 @@ def test_scene_dict_is_plain_data_with_flipped_v_and_deindexed_meshes():
     surface = Surface("/Shot/Q", pts, tris, QUAD_ST[tris].astype(np.float32), flat_texture((10, 20, 30)),
                       np.eye(4)[None])
     d = scene_dict(ShotData("x.usda", range(1), track, (surface,)), 0)
-    assert d["integrator"] == {"type": "path", "max_depth": 1}
+    assert d["integrator"] == {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1}
     assert d["sensor"]["film"]["rfilter"] == {"type": "box"}
     assert d["sensor"]["fov_axis"] == "x"
     mesh = d["mesh000"]
@@ -81,7 +94,7 @@ def test_double_sided_mesh_gets_a_reversed_copy_set_back_along_its_normal():
 
 
 def _render_one(path, variant="scalar_rgb", spp=8, size=None):
-    (_, image), = list(render_frames(path, frames=range(0, 1), spp=spp, variant=variant, size=size))
+    (_, image), = list(render_frames(path, frames=range(1), spp=spp, variant=variant, size=size))
     return image
 
 
@@ -130,6 +143,28 @@ def test_unlit_round_trip_code_values_come_back_within_one(tmp_path, variant):
         patch = codes[y - 5:y + 5, x - 5:x + 5].reshape(-1, 3).astype(int)
         assert np.abs(patch - colour).max() <= 1, (colour, patch[0])
         np.testing.assert_allclose(linear[y, x], srgb8_to_linear(np.array(colour, np.uint8)), atol=2e-3)
+
+
+@pytest.mark.parametrize("variant", fast_variants())
+def test_no_light_is_reflected_between_emitting_surfaces(tmp_path, variant):
+    """A white card hangs in front of a dark wall, facing it: the wall's pixels stay exactly its
+    texel value (the integrator adds no light the wall would reflect from the card)."""
+    track = _front_camera()
+    stage, layer = new_stage(tmp_path, track)
+    wall = np.array([[-3.0, -3, 0], [3, -3, 0], [3, 3, 0], [-3, 3, 0]])
+    card = np.array([[-0.3, 0.3, 0.4], [0.3, 0.3, 0.4], [0.3, -0.3, 0.4], [-0.3, -0.3, 0.4]])  # faces -z
+    dark = (40, 40, 40)
+    texture_material(stage, tmp_path, "dark", np.full((2, 2, 3), dark, np.uint8),
+                     quad(stage, "/Shot/Wall", wall, QUAD_ST).GetPrim())
+    texture_material(stage, tmp_path, "white", np.full((2, 2, 3), 255, np.uint8),
+                     quad(stage, "/Shot/Card", card, QUAD_ST).GetPrim())
+    linear = _render_one(save(stage, layer), variant)
+    h, w = linear.shape[:2]
+    assert linear[h // 2, w // 2].max() < 1e-6  # the card's back: black, and it hides the wall
+    ring = np.concatenate([linear[:h // 6].reshape(-1, 3), linear[-h // 6:].reshape(-1, 3)])
+    # Reflected light from the card would add ~1e-2 here; float rounding of the samples' mean ~1e-9.
+    np.testing.assert_allclose(ring, np.broadcast_to(srgb8_to_linear(np.array(dark, np.uint8)), ring.shape),
+                               rtol=0, atol=1e-6)
 
 
 def test_linear_exr_texture_renders_its_linear_values(tmp_path):
@@ -235,6 +270,6 @@ def test_moving_camera_over_a_static_scene_updates_per_frame(tmp_path):
 def test_gf_camera_fov_matches_the_sensor_fov(tmp_path):
     """The fov we give Mitsuba is the one USD's own Gf.Camera computes."""
     track = CameraTrack(160, 90, look_at(np.array([0.0, 1, 5]), np.zeros(3))[None], np.array([123.0]), 70.0, 50.0)
-    stage, layer = new_stage(tmp_path, track)
+    stage, _layer = new_stage(tmp_path, track)
     gc = UsdGeom.Camera(stage.GetPrimAtPath("/Shot/Camera")).GetCamera(Usd.TimeCode(0))
     assert camera_params(track, 0)["fov"] == pytest.approx(gc.GetFieldOfView(Gf.Camera.FOVHorizontal), rel=1e-6)
