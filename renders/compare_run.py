@@ -19,10 +19,11 @@ Inputs and defaults:
   and have exactly the stage's frames 0 … endTimeCode.
 Anything that does not fit is a BadInputError (exit 3) raised before anything renders.
 
-Per frame: the stage renders (`renders.render.render_frames`), the walker's silhouette renders
-(`renders.silhouette.render_silhouettes`), the video frame is decoded (`pipeline.video`,
-streamed), linearised and resized to the compare size with area averaging in linear light,
-the masks are read (streamed, resized the same way and thresholded at ½ if their size
+Per frame: the stage and the walker's silhouette render (on the JIT variants in one pass,
+`renders.silhouette.render_with_silhouettes`; in scalar_rgb as two renders,
+`renders.render.render_frames` and `renders.silhouette.render_silhouettes`), the video frame
+is decoded (`pipeline.video`, streamed), linearised and resized to the compare size with area
+averaging in linear light, the masks are read (streamed, resized the same way and thresholded at ½ if their size
 differs), and `renders.compare.frame_metrics` scores it. Only per-frame numbers and the few
 contact-sheet frames are kept: memory does not grow with the number of frames.
 
@@ -52,7 +53,8 @@ Outputs (each written atomically; compare.json last, so its presence means the s
                          "count"}}, "fully_visible": same over the fully visible frames | null}
     outputs             {"metrics_plot": "compare_metrics.png", "contact_sheet":
                          "contact_sheet.png", "contact_frames": [k…]}
-    seconds             {"total", "render", "silhouette"} wall-clock
+    seconds             {"total", "render", "silhouette"} wall-clock ("silhouette": 0 when it came
+                         from the stage render's pass)
   PSNR is capped at `PSNR_MAX_DB` (identical images would be +inf, which JSON cannot hold).
 """
 
@@ -354,18 +356,27 @@ def compare_stage(
     from pipeline.atomic import write_bytes, write_text
     from pipeline.colourspace import linear_to_srgb8
     from pipeline.images import write_rgb8
-    from renders import compare, compare_figures
+    from renders import compare, compare_figures, variants
     from renders.render import render_frames
-    from renders.silhouette import render_silhouettes
+    from renders.silhouette import render_silhouettes, render_with_silhouettes
 
     started = time.perf_counter()
     progress = progress or no_progress
     plan = _plan(stage_path, video_path, out_dir, frames, size, masks_dir)
     settings: dict = {}
-    job = render_frames(plan.stage, frames=plan.frames, size=plan.size, spp=spp, variant=variant,
-                        threads=threads, report=settings)
-    sil = render_silhouettes(plan.stage, frames=job.frames, size=(job.width, job.height),
-                             spp=min(spp, SILHOUETTE_SPP), variant=job.variant, threads=threads)
+    variant = variants.choose_variant(variant)
+    if variant.startswith(("llvm", "cuda")):  # image and silhouette from one render per frame
+        both = render_with_silhouettes(plan.stage, frames=plan.frames, size=plan.size, spp=spp, variant=variant,
+                                       threads=threads, report=settings)
+        job, sil_render = both.render, None
+        rendered = iter(both)
+    else:  # scalar: a Python integrator per ray would be far slower than a second render
+        job = render_frames(plan.stage, frames=plan.frames, size=plan.size, spp=spp, variant=variant,
+                            threads=threads, report=settings)
+        sil = render_silhouettes(plan.stage, frames=job.frames, size=(job.width, job.height),
+                                 spp=min(spp, SILHOUETTE_SPP), variant=job.variant, threads=threads)
+        sil_render = sil.render
+        rendered = ((k, image, silhouette) for (k, image), (_, silhouette) in zip(job, sil))
     wh = (job.width, job.height)
     n = len(job.frames)
     first = plan.video_offset + job.frames.start
@@ -377,8 +388,8 @@ def compare_stage(
     per_frame: dict[str, list] = {key: [] for key in (
         "frame", *METRICS, "walker_box", "rendered_px", "detected_px", "background_px", "walker_px")}
     try:
-        for done, ((k, render), (_, silhouette), video, detected, mover) in enumerate(
-                zip(job, sil, videos, walkers, movers), start=1):
+        for done, ((k, render, silhouette), video, detected, mover) in enumerate(
+                zip(rendered, videos, walkers, movers), start=1):
             m = compare.frame_metrics(video, render, silhouette, detected, mover)
             per_frame["frame"].append(int(k))
             for key in METRICS:
@@ -441,7 +452,7 @@ def compare_stage(
         "seconds": {
             "total": round(time.perf_counter() - started, 3),
             "render": round(job.render_seconds, 3),
-            "silhouette": round(sil.render.render_seconds, 3),
+            "silhouette": round(sil_render.render_seconds, 3) if sil_render is not None else 0.0,
         },
     }
     out = plan.out_dir

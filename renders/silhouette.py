@@ -22,6 +22,16 @@ deleted at once and nothing is left behind even if the caller stops iterating ea
 
 Time code k is frame k; the throw-away root copies the stage root's frame range, fps and axis
 metadata, so USD composes the stage without rescaling its time samples.
+
+One pass instead of two (`render_with_silhouettes`, for `walkcap compare` on the JIT variants):
+the stage renders with `UnlitCoverage`, an integrator that returns what `INTEGRATOR` returns
+(the emission of the surface each camera ray hits) plus one AOV channel, 1 where the ray hit a
+mesh under /Shot/Walker; the film's box filter makes that channel each pixel's fraction of
+walker hits, thresholded at `SILHOUETTE_THRESHOLD` as above. It differs from the two-pass
+silhouette only where something outside the walker hides it (that pass removes every other
+mesh; this one sees what the camera sees, as the video's detected mask does) and in the sample
+count (the stage render's). In scalar_rgb a Python integrator runs per ray and is far slower,
+so there the two passes stay.
 """
 
 from __future__ import annotations
@@ -39,6 +49,7 @@ from pipeline.progress import ProgressFn
 from pipeline.usd import prims
 from pipeline.usd.stage import open_stage
 from renders.render import DEFAULT_SPP, FrameRender
+from renders.scene import shape_key
 
 SILHOUETTE_THRESHOLD = 0.5
 """A pixel is walker when more than this fraction of its samples hit a walker part."""
@@ -186,4 +197,103 @@ def render_silhouettes(
     return SilhouetteRender(render)
 
 
-__all__ = ["SILHOUETTE_THRESHOLD", "SilhouetteRender", "render_silhouettes", "write_silhouette_root"]
+_INTEGRATORS: dict = {}
+
+
+def _coverage_integrator_class(mi):
+    """`UnlitCoverage` for the active variant (Mitsuba classes are per variant)."""
+    cls = _INTEGRATORS.get(mi.variant())
+    if cls is None:
+        class UnlitCoverage(mi.SamplingIntegrator):
+            """Emission of the surface a camera ray hits, plus an AOV: 1 if that surface is one of
+            `walker` (ShapePtr literals), else 0."""
+
+            def __init__(self, props, walker):
+                super().__init__(props)
+                self.walker = walker
+
+            def sample(self, scene, sampler, ray, medium=None, active=True):
+                si = scene.ray_intersect(ray, active)
+                hit = active & si.is_valid()
+                emitted = si.emitter(scene, hit).eval(si, hit)
+                on_walker = mi.Bool(False)
+                for shape in self.walker:
+                    on_walker |= si.shape == shape
+                return emitted, hit, [mi.Float(on_walker & hit)]
+
+            def aov_names(self):
+                return ["walker"]
+
+            def to_string(self):
+                return "UnlitCoverage[]"
+
+        cls = _INTEGRATORS[mi.variant()] = UnlitCoverage
+    return cls
+
+
+class _CoverageRender(FrameRender):
+    """A FrameRender whose frames are (H, W, 4): linear RGB and the walker-hit fraction."""
+
+    def _render(self, frame: int) -> np.ndarray:
+        mi = self._mi
+        integrator = getattr(self, "_coverage", None)
+        if integrator is None or integrator[0] != mi.variant():
+            walker = Sdf.Path(prims.WALKER)
+            by_id = {s.id(): s for s in self._scene.shapes()}
+            shapes = [mi.ShapePtr(by_id[shape_key(i)]) for i, surface in enumerate(self.shot.surfaces)
+                      if Sdf.Path(surface.path).HasPrefix(walker)]
+            integrator = self._coverage = (mi.variant(), _coverage_integrator_class(mi)(mi.Properties(), shapes))
+        image = mi.render(self._scene, spp=self.spp, seed=frame % (1 << 32), integrator=integrator[1])
+        return np.array(image, dtype=np.float32)
+
+
+class RenderWithSilhouettes:
+    """An iterator of `(frame, linear float32 (H, W, 3), bool (H, W) silhouette)` from ONE render
+    per frame (made by `render_with_silhouettes`). Attributes: `render` (the FrameRender
+    underneath: `frames`, `width`, `height`, `variant`, `spp`, timings, `settings()`)."""
+
+    def __init__(self, render: FrameRender):
+        self.render = render
+
+    def __iter__(self) -> RenderWithSilhouettes:
+        return self
+
+    def __next__(self) -> tuple[int, np.ndarray, np.ndarray]:
+        k, image = next(self.render)
+        return k, np.ascontiguousarray(image[:, :, :3]), image[:, :, 3] > SILHOUETTE_THRESHOLD
+
+    def __len__(self) -> int:
+        return len(self.render.frames)
+
+
+def render_with_silhouettes(
+    stage_path: str | os.PathLike,
+    frames: range | None = None,
+    size: tuple[int, int] | None = None,
+    spp: int = DEFAULT_SPP,
+    variant: str = "auto",
+    threads: int | None = None,
+    report: dict | None = None,
+) -> RenderWithSilhouettes:
+    """Render `stage_path` and its walker's silhouette in one pass per frame (JIT variants).
+
+    Args and errors as `renders.render.render_frames` (`report` gets its settings, with the
+    integrator named). The image is what `render_frames` renders (the same emitted texels at
+    the same sample positions, to a float rounding); the silhouette is True where more than
+    half of a pixel's samples hit a mesh under /Shot/Walker.
+
+    Raises:
+        UsageError: as render_frames, or the variant is scalar_rgb (use `render_silhouettes`).
+    """
+    from pipeline.errors import UsageError
+
+    render = _CoverageRender(stage_path, frames, size, spp, variant, threads, None, report)
+    if not render.variant.startswith(("llvm", "cuda")):
+        raise UsageError(f"one-pass silhouettes need a JIT variant (llvm/cuda), not {render.variant}")
+    if report is not None:
+        report["integrator"] = "UnlitCoverage: emitted texture only, plus the walker-hit fraction as an AOV"
+    return RenderWithSilhouettes(render)
+
+
+__all__ = ["SILHOUETTE_THRESHOLD", "RenderWithSilhouettes", "SilhouetteRender", "render_silhouettes",
+           "render_with_silhouettes", "write_silhouette_root"]
