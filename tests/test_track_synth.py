@@ -59,6 +59,51 @@ def projected_joints(stage) -> np.ndarray:
     return np.stack([cam.project(pos[k], k)[0] for k in range(FRAMES)])
 
 
+END_SEGMENTS = {"forearm": ("l_forearm", "r_forearm"), "foot": ("l_foot", "r_foot")}
+"""Parts with no joint beyond them (the hand and the toes): their segment runs from the joint to
+the part's distal axis end (schemas.body PartSpec.end), carried by the joint's world transform."""
+
+
+def projected_ends(stage) -> dict[str, np.ndarray]:
+    """Per END_SEGMENTS part, (T, 2) in-image vectors from its joint to its distal end (full raster)."""
+    from pxr import UsdGeom, UsdSkel
+
+    from pipeline.usd import prims
+    from pipeline.usd.camera import read_camera
+    from pipeline.usd.shot_info import read_resolution
+    from schemas.body import JOINT_INDEX, Body
+
+    w, h = read_resolution(stage)
+    cam = read_camera(stage, w, h, range(FRAMES))
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root(stage.GetPrimAtPath(prims.WALKER)), Usd.PrimDefaultPredicate)
+    query = cache.GetSkelQuery(UsdSkel.Skeleton(stage.GetPrimAtPath(prims.SKELETON)))
+    xf = UsdGeom.XformCache()
+    names = [n for pair in END_SEGMENTS.values() for n in pair]
+    out: dict[str, list[np.ndarray]] = {n: [] for n in names}
+    for k in range(FRAMES):
+        xf.SetTime(Usd.TimeCode(k))
+        mats = [np.array(m).T for m in query.ComputeJointWorldTransforms(xf, False)]
+        for n in names:
+            j = JOINT_INDEX[n]
+            ex, ey = Body().part(j).end  # the direction matters, not the walker's height
+            ends = np.stack([mats[j][:3, 3], (mats[j] @ np.array([ex, ey, 0.0, 1.0]))[:3]])
+            px = cam.project(ends, k)[0]
+            out[n].append(px[1] - px[0])
+    return {n: np.asarray(v) for n, v in out.items()}
+
+
+def _angle_mae_deg(ours: np.ndarray, truth: np.ndarray) -> float:
+    d = np.arctan2(ours[:, 1], ours[:, 0]) - np.arctan2(truth[:, 1], truth[:, 0])
+    return float(np.degrees(np.mean(np.abs((d + np.pi) % (2 * np.pi) - np.pi))))
+
+
+def end_errors(ours: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> dict:
+    """Segment angle MAE (degrees) of the END_SEGMENTS parts, both sides pooled."""
+    return {f"{g}_deg": float(np.mean([_angle_mae_deg(ours[n], truth[n]) for n in pair]))
+            for g, pair in END_SEGMENTS.items()}
+
+
 def errors(ours: np.ndarray, truth: np.ndarray) -> dict:
     """Median joint error (px and % of the projected hip-to-ankle length) and segment angle MAE."""
     from schemas.body import JOINT_INDEX as J
@@ -82,9 +127,10 @@ def test_tracking_beats_recognition_on_bvh_walks(case, shot_root, shared_data):
     shot = make_shot(shot_root, case, shared_data / "mocap")
     _, recognized = run_stage(shot)
     outcome, tracked = run_track(shot)
-    truth = projected_joints(Usd.Stage.Open(str(shot / "truth.usda")))
-    before = errors(projected_joints(recognized), truth)
-    after = errors(projected_joints(tracked), truth)
+    truth_stage = Usd.Stage.Open(str(shot / "truth.usda"))
+    truth, truth_ends = projected_joints(truth_stage), projected_ends(truth_stage)
+    before = errors(projected_joints(recognized), truth) | end_errors(projected_ends(recognized), truth_ends)
+    after = errors(projected_joints(tracked), truth) | end_errors(projected_ends(tracked), truth_ends)
     print(f"\n{case_name(case)} recognize {before}\n{case_name(case)} track     {after}")
     # Mean joint error (every joint, every frame): at least 40 % lower than recognition's (the
     # issue's bar); the median within its 1.5 % of the leg with room; the leg angles clearly
@@ -95,6 +141,9 @@ def test_tracking_beats_recognition_on_bvh_walks(case, shot_root, shared_data):
     assert after["shank_deg"] < 0.6 * before["shank_deg"]
     assert after["thigh_deg"] <= 3.0 and after["shank_deg"] <= 3.0
     assert after["upper_arm_deg"] < 0.6 * before["upper_arm_deg"] and after["upper_arm_deg"] <= 3.0
+    # Forearms and feet: the issue allows 5° (measured 2.0-2.7° and 3.0-3.4°; recognition 7-11°).
+    assert after["forearm_deg"] <= 5.0 and after["forearm_deg"] < 0.6 * before["forearm_deg"]
+    assert after["foot_deg"] <= 5.0 and after["foot_deg"] < 0.6 * before["foot_deg"]
     # The truth walker has the body model's widths: the measured ones stay near 1.
     from stages.track.shape import WIDTH_GROUPS
 
