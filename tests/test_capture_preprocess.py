@@ -206,6 +206,8 @@ def test_synthetic_panzoom_camera_from_the_usd(panzoom):
     assert np.median(ek) <= 0.3, np.median(ek)
     assert ek.max() <= 1.5, (ek.max(), kk)
     assert np.median(e0) <= 0.3, np.median(e0)
+    # Also in frame-0 pixels, where the last frames' corners (a 56° pan) are magnified ~30×.
+    assert e0.max() <= 1.5, (e0.max(), k0)
 
 
 @pytest.mark.slow

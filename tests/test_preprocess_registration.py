@@ -150,6 +150,24 @@ def test_pan_tilt_zoom_accuracy_and_bounded_drift():
     assert not poor_frames(motion).any()
 
 
+def test_wide_pan_far_frames_hold_in_frame_0_pixels():
+    """A 48° pan: the last frames' far corners stretch to about 10 frame-0 pixels per pixel of
+    theirs, so their error is magnified as much in the mapping to frame 0. Their refinement
+    (dense, and judged in their own pixels, not frame 0's) and the keyframe chain must hold
+    the far end to half a frame-0 pixel (0.74 px before both, with the same frame-k error)."""
+    from tests.test_capture_preprocess import magnification
+
+    n = 49
+    frames, truth, _ = plane_shot(n, W, H, yaw_deg=np.linspace(0, 48, n), mover=None, plane_half_width=2.5)
+    motion = register_frames(frames)
+    e0, ek = frame_errors(motion.to_reference, truth, W, H)
+    mag = np.array([magnification(truth[k], W, H).max() for k in range(n)])
+    assert mag[-1] > 8.0, mag[-1]  # the shot is as wide as it claims
+    assert motion.refined.all(), np.flatnonzero(~motion.refined)
+    assert ek.max() < 0.1, ek.max()
+    assert e0.max() < 0.6, (e0.max(), int(e0.argmax()))
+
+
 def test_handheld_shake_with_jolts():
     n = 60
     rng = np.random.default_rng(3)

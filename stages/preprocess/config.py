@@ -82,6 +82,17 @@ class RegistrationConfig:
     adjust_keyframes: bool = True
     """After the pass, re-register every overlapping pair of kept keyframes and adjust them
     all together (least squares), then carry each frame along with its keyframe."""
+    dense_pixels: int = 20_000
+    """Most keyframe pixels (at most one in four) of the dense direct refinements: each pair
+    measurement of the keyframe adjustment (a frame's pose far along a pan is the chain of
+    these few measurements: with `direct_pixels` a 56° pan drifts about three times as much)
+    and the frames beyond `far_magnification`."""
+    dense_iterations: int = 12
+    """Most Gauss-Newton iterations of the dense refinements."""
+    far_magnification: float = 2.0
+    """A frame whose pixels stretch to more than this many frame-0 pixels somewhere (a wide
+    pan, a zoom-out) is refined with the dense pixel set: its error is magnified as much in
+    its mapping to frame 0."""
     adjust_min_overlap: float = 0.25
     """Keyframe pairs overlapping less than this are not measured in the adjustment."""
     adjust_max_change_px: float = 2.0

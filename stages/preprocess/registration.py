@@ -32,14 +32,19 @@ laptop at 60 frames/s at 640×360):
    comes from the smaller residuals (movers are outliers even when they own most strong
    pixels). It fits the image signal jointly instead of a few hundred independent patch
    translations (on a static real clip the corner jitter drops from 0.29 to 0.11 px). A
-   refinement that moves a corner by more than `direct_max_change_px` or pulls the feature
-   inliers off is rejected and the feature estimate kept.
+   refinement that moves a corner by more than `direct_max_change_px` (the frame's own pixels)
+   or pulls the feature inliers off is rejected and the feature estimate kept. A frame far
+   along a pan (one of its pixels spans more than `far_magnification` of frame 0's) is refined
+   over the keyframe's dense pixel set (`dense_pixels`): its error is magnified as much in its
+   mapping to frame 0.
 6. Keyframe adjustment (after the pass): every overlapping pair of kept keyframes is
-   registered again (features + direct), pairs that disagree with the chain by more than
-   `adjust_max_change_px` are dropped, and all keyframes move together to agree with the
-   pairwise measurements (least squares, soft-L1); each frame then follows its keyframe. A
-   pan's keyframe is thereby tied to its second and third neighbours, not only to the one it
-   was handed off from.
+   registered again (features + direct over the dense pixel set), pairs that disagree with the
+   chain by more than `adjust_max_change_px` are dropped, and all keyframes move together to
+   agree with the pairwise measurements (least squares, soft-L1, each pair weighted by the
+   fraction of the view it shares); each frame then follows its keyframe. A pan's keyframe is
+   thereby tied to its second and third neighbours, not only to the one it was handed off
+   from. On the synthetic 150-frame 56° pan-zoom the worst frame-0 corner error drops from
+   2.6 px to 0.6 px this way (dense pairs, overlap weights, dense far frames).
 
 Per frame it reports the residual (robust RMS reprojection distance of the inlier
 correspondences under the final homography, px) and the inlier fraction; `poor_frames` flags
@@ -50,8 +55,10 @@ stages.preprocess.pixels). The core is pure: frames come in through an iterable,
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -82,6 +89,8 @@ class _Keyframe:
     """(M,) float64 intensities of those pixels (blurred luma)."""
     last_used: int = 0
     orb: tuple | None = field(default=None, repr=False)
+    dense: tuple | None = field(default=None, repr=False)
+    """(pix, pix_values) of the dense pixel set (`dense_pixels`), made when first needed."""
 
 
 @dataclass
@@ -103,6 +112,46 @@ def _gray(frame: np.ndarray, shape: tuple[int, int] | None) -> np.ndarray:
     if shape is not None and frame.shape[:2] != shape:
         raise ValueError(f"frame is {frame.shape[1]}x{frame.shape[0]}, the first frame was {shape[1]}x{shape[0]}")
     return cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+
+
+_BLUR_SIGMA = 0.8
+"""Gaussian blur (px) of the luma the direct refinement works on (noise, aliasing)."""
+
+
+def _blur(gray: np.ndarray) -> np.ndarray:
+    return cv2.GaussianBlur(gray.astype(np.float32), (0, 0), _BLUR_SIGMA)
+
+
+def _gradient_stack(blurred: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float32 [blurred luma, d/dx, d/dy] for the direct refinement."""
+    return cv2.merge([blurred, cv2.Scharr(blurred, cv2.CV_32F, 1, 0, scale=1 / 32.0),
+                      cv2.Scharr(blurred, cv2.CV_32F, 0, 1, scale=1 / 32.0)])
+
+
+def _prepared(frames: Iterable[np.ndarray], direct: bool) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+    """(gray, blurred, gradient stack or None) of each frame, in order, computed by a worker
+    thread two frames ahead of the registration (OpenCV releases the GIL: on a second core the
+    image preparation, a fifth of the registration's time, costs no wall time)."""
+    it = iter(frames)
+    first = next(it, None)
+    if first is None:
+        return
+    shape = _gray(first, None).shape
+
+    def prepare(frame: np.ndarray):
+        gray = _gray(frame, shape)
+        blurred = _blur(gray)
+        return gray, blurred, _gradient_stack(blurred) if direct else None
+
+    ahead: deque = deque()
+    with ThreadPoolExecutor(1) as pool:
+        ahead.append(pool.submit(prepare, first))
+        for frame in it:
+            ahead.append(pool.submit(prepare, frame))
+            if len(ahead) > 2:
+                yield ahead.popleft().result()
+        while ahead:
+            yield ahead.popleft().result()
 
 
 def _frame_corners(width: int, height: int) -> np.ndarray:
@@ -143,6 +192,17 @@ def _scale_at_centre(h: np.ndarray, width: int, height: int) -> float:
     return float(np.sqrt(abs(np.linalg.det(jac))))
 
 
+def _magnification(h: np.ndarray, width: int, height: int) -> float:
+    """Largest stretch (Jacobian singular value) of a homography at the raster's corners: how
+    many target pixels one source pixel spans there at most."""
+    out = 0.0
+    for x, y in _frame_corners(width, height):
+        q = h @ np.array([x, y, 1.0])
+        jac = (h[:2, :2] - np.outer(q[:2] / q[2], h[2, :2])) / q[2]
+        out = max(out, float(np.linalg.svd(jac, compute_uv=False)[0]))
+    return out
+
+
 def corner_motion(h_a: np.ndarray, h_b: np.ndarray, width: int, height: int) -> float:
     """Largest distance (px) between the raster corners mapped by two homographies."""
     rect = _frame_corners(width, height)
@@ -171,9 +231,18 @@ class _Direct:
         cv2.remap on float32 data with float maps interpolates with float weights (checked:
         within 3e-5 of exact bilinear on random data), ten times faster than a numpy gather.
         """
-        mx = np.ascontiguousarray(y[:, 0], dtype=np.float32).reshape(-1, 1)
-        my = np.ascontiguousarray(y[:, 1], dtype=np.float32).reshape(-1, 1)
-        return cv2.remap(stack, mx, my, cv2.INTER_LINEAR).reshape(-1, stack.shape[2]).astype(np.float64)
+        n = len(y)
+        if n < 32_000:
+            mx = np.ascontiguousarray(y[:, 0], dtype=np.float32).reshape(-1, 1)
+            my = np.ascontiguousarray(y[:, 1], dtype=np.float32).reshape(-1, 1)
+        else:  # remap's maps must stay under SHRT_MAX rows: fold the points into rows of 1024
+            rows = -(-n // 1024)
+            mx = np.zeros(rows * 1024, np.float32)
+            my = np.zeros(rows * 1024, np.float32)
+            mx[:n], my[:n] = y[:, 0], y[:, 1]
+            mx, my = mx.reshape(rows, 1024), my.reshape(rows, 1024)
+        out = cv2.remap(stack, mx, my, cv2.INTER_LINEAR).reshape(-1, stack.shape[2])[:n]
+        return out.astype(np.float64)
 
     def refine(
         self, stack: np.ndarray, ref_to_frame: np.ndarray, keyframes: list[_Keyframe], iterations: int
@@ -278,7 +347,6 @@ class _Registrar:
         self.poses: dict[int, np.ndarray] = {}
         """Keyframe → reference homography of every keyframe ever made (also dropped ones)."""
         self.current: _Keyframe | None = None
-        self.blur_sigma = 0.8
         self.reacquired = False
         """The last frame was re-acquired by ORB (its motion was a jump, not a velocity)."""
         self.last_inlier_fraction = 0.0
@@ -286,7 +354,7 @@ class _Registrar:
 
     # -- keyframes ---------------------------------------------------------------------------
     def _blurred(self, gray: np.ndarray) -> np.ndarray:
-        return cv2.GaussianBlur(gray.astype(np.float32), (0, 0), self.blur_sigma)
+        return _blur(gray)
 
     def make_keyframe(self, k: int, gray: np.ndarray, blurred: np.ndarray, to_ref: np.ndarray) -> _Keyframe:
         cfg = self.cfg
@@ -328,8 +396,9 @@ class _Registrar:
             out = np.concatenate([out, cand[~keep][:count - len(out)]])
         return out[:count]
 
-    def _direct_pixels(self, blurred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The strongest-gradient pixel of each grid cell (cells sized for `direct_pixels`)."""
+    def _direct_pixels(self, blurred: np.ndarray, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The strongest-gradient pixel of each grid cell (cells sized for `count` pixels,
+        default `direct_pixels`; at most one in four pixels)."""
         gx = cv2.Scharr(blurred, cv2.CV_32F, 1, 0) / 32.0
         gy = cv2.Scharr(blurred, cv2.CV_32F, 0, 1) / 32.0
         mag = gx * gx + gy * gy
@@ -338,7 +407,8 @@ class _Registrar:
         mag[-border:] = 0
         mag[:, :border] = 0
         mag[:, -border:] = 0
-        cell = max(2, int(round(np.sqrt(self.w * self.h / max(self.cfg.direct_pixels, 1)))))
+        count = self.cfg.direct_pixels if count is None else count
+        cell = max(2, int(round(np.sqrt(self.w * self.h / max(count, 1)))))
         hc, wc = self.h // cell, self.w // cell
         blocks = mag[:hc * cell, :wc * cell].reshape(hc, cell, wc, cell).transpose(0, 2, 1, 3).reshape(hc, wc, cell * cell)
         arg = blocks.argmax(axis=2)
@@ -351,6 +421,12 @@ class _Registrar:
         xs = cx * cell + a % cell
         pix = np.stack([xs, ys], axis=1).astype(np.float64)
         return pix, blurred[ys, xs].astype(np.float64)
+
+    def dense_view(self, kf: _Keyframe) -> _Keyframe:
+        """`kf` with its dense pixel set (`dense_pixels`) for the direct refinement."""
+        if kf.dense is None:
+            kf.dense = self._direct_pixels(self._blurred(kf.gray), self.cfg.dense_pixels)
+        return replace(kf, pix=kf.dense[0], pix_values=kf.dense[1])
 
     def best_keyframes(self, to_ref: np.ndarray, count: int, exclude: _Keyframe | None = None) -> list[tuple[float, _Keyframe]]:
         scored = []
@@ -508,20 +584,16 @@ def register_frames(
     inlf: list[float] = []
     refined: list[bool] = []
     reg: _Registrar | None = None
-    shape = None
     anchors: list[int] = []
     h_prev = h_prev2 = None
-    for k, frame in enumerate(frames):
-        gray = _gray(frame, shape)
+    for k, (gray, blurred, stack) in enumerate(_prepared(frames, cfg.direct_refinement)):
         if reg is None:
-            shape = gray.shape
             reg = _Registrar(cfg, gray)
-            blurred = reg._blurred(gray)
             reg.current = reg.make_keyframe(0, gray, blurred, np.eye(3))
             h_k, r_k, f_k, ref_k = np.eye(3), 0.0, 1.0, True
             anchors.append(0)
         else:
-            h_k, r_k, f_k, ref_k, anchor = _register_one(reg, k, gray, h_prev, h_prev2)
+            h_k, r_k, f_k, ref_k, anchor = _register_one(reg, k, gray, blurred, stack, h_prev, h_prev2)
             anchors.append(anchor)
         out_h.append(h_k)
         resid.append(r_k)
@@ -544,8 +616,10 @@ def register_frames(
     return CameraMotion(to_ref, np.asarray(resid, np.float64), np.asarray(inlf, np.float64), np.asarray(refined, bool))
 
 
-def _register_one(reg: _Registrar, k: int, gray: np.ndarray, h_prev: np.ndarray, h_prev2: np.ndarray | None):
-    """Register frame k; updates the keyframes. Returns (H_k cv, residual, inlier fraction, refined)."""
+def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray, stack: np.ndarray | None,
+                  h_prev: np.ndarray, h_prev2: np.ndarray | None):
+    """Register frame k (its luma, blurred luma and `_gradient_stack`); updates the keyframes.
+    Returns (H_k cv, residual, inlier fraction, refined, anchor keyframe)."""
     cfg = reg.cfg
     w, h = reg.w, reg.h
     pred = h_prev if h_prev2 is None else _normalise(h_prev @ np.linalg.solve(h_prev2, h_prev))
@@ -596,22 +670,26 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, h_prev: np.ndarray,
     kf.last_used = k
 
     refined = False
-    blurred = None
     if cfg.direct_refinement:
-        blurred = reg._blurred(gray)
-        stack = cv2.merge([blurred, cv2.Scharr(blurred, cv2.CV_32F, 1, 0, scale=1 / 32.0),
-                           cv2.Scharr(blurred, cv2.CV_32F, 0, 1, scale=1 / 32.0)])
         kfs = [kf]
         if ov < cfg.direct_secondary_overlap:
             # Near a hand-off the frame also sees other keyframes: tie it to them as well.
             kfs += [q for ovq, q in reg.best_keyframes(h_k, cfg.direct_keyframes - 1, exclude=kf) if ovq > 0.3]
-        out = reg.direct.refine(stack, np.linalg.inv(h_k), kfs, cfg.direct_iterations)
+        iterations = cfg.direct_iterations
+        if _magnification(h_k, w, h) > cfg.far_magnification:
+            # Far along a pan one of this frame's pixels spans several of frame 0's: its error
+            # is magnified as much in the mapping to frame 0, so it gets the dense pixel set.
+            kfs = [reg.dense_view(q) for q in kfs]
+            iterations = cfg.dense_iterations
+        out = reg.direct.refine(stack, np.linalg.inv(h_k), kfs, iterations)
         if out is not None:
             h_d = _normalise(np.linalg.inv(out[0]))
             # The intensity fit must stay consistent with the robust feature inliers: a
             # refinement pulled by a mover (or diverged) moves them off; keep the features' then.
             to_kf_d = np.linalg.solve(kf.to_reference, h_d)
-            if (corner_motion(h_d, h_k, w, h) <= cfg.direct_max_change_px
+            # The change is measured in this frame's own pixels: in frame 0's, far along a pan,
+            # a tenth of a pixel here is several there, and a sound refinement was refused.
+            if (corner_motion(np.linalg.solve(h_d, h_k), np.eye(3), w, h) <= cfg.direct_max_change_px
                     and _rms(to_kf_d, res.src, res.dst) <= 1.5 * res.residual + 0.1):
                 h_k, refined = h_d, True
     to_kf = np.linalg.solve(kf.to_reference, h_k)
@@ -623,8 +701,6 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, h_prev: np.ndarray,
     # showed, or the scene changed) is refreshed too, from a frame that registered well.
     worn = res.inliers < cfg.keyframe_min_inliers
     if (off or worn) and residual <= cfg.poor_residual_px and res.inliers >= 2 * cfg.min_inliers:
-        if blurred is None:
-            blurred = reg._blurred(gray)
         reg.current = reg.make_keyframe(k, gray, blurred, h_k)
         anchor = k
     return h_k, residual, inl, refined, anchor
@@ -638,7 +714,8 @@ def _adjust_keyframes(reg: _Registrar) -> dict[int, np.ndarray]:
     a camera that came back: the keyframes of the first visit), which spreads each hand-off's
     error over the chain instead of passing it on whole. Least squares (scipy, soft-L1 loss at
     half a pixel) over 8 parameters per keyframe; residuals are transfer distances in the
-    second keyframe's pixels on a 4×4 grid of its overlap. Returns {keyframe: new pose}.
+    second keyframe's pixels on a 4×4 grid of its overlap, times the pair's overlap fraction.
+    Returns {keyframe: new pose}.
     """
     from scipy.optimize import least_squares
     from scipy.sparse import lil_matrix
@@ -663,12 +740,11 @@ def _adjust_keyframes(reg: _Registrar) -> dict[int, np.ndarray]:
             m = res.to_keyframe
             if cfg.direct_refinement:
                 if kj.frame not in stacks:
-                    bl = reg._blurred(kj.gray)
-                    stacks[kj.frame] = cv2.merge([bl, cv2.Scharr(bl, cv2.CV_32F, 1, 0, scale=1 / 32.0),
-                                                  cv2.Scharr(bl, cv2.CV_32F, 0, 1, scale=1 / 32.0)])
-                # Treat kj as the frame and ki as its keyframe, in ki's own coordinates.
-                local = _Keyframe(ki.frame, np.eye(3), ki.gray, ki.corners, ki.pix, ki.pix_values)
-                out = reg.direct.refine(stacks[kj.frame], np.linalg.inv(m), [local], cfg.direct_iterations)
+                    stacks[kj.frame] = _gradient_stack(_blur(kj.gray))
+                # Treat kj as the frame and ki as its keyframe, in ki's own coordinates. The
+                # chain's accuracy is these few pair measurements: they get the dense pixel set.
+                local = replace(reg.dense_view(ki), to_reference=np.eye(3))
+                out = reg.direct.refine(stacks[kj.frame], np.linalg.inv(m), [local], cfg.dense_iterations)
                 if out is not None:
                     md = _normalise(np.linalg.inv(out[0]))
                     if corner_motion(md, m, w, h) <= cfg.direct_max_change_px:
@@ -681,7 +757,10 @@ def _adjust_keyframes(reg: _Registrar) -> dict[int, np.ndarray]:
             inside = (tgt[:, 0] >= 0) & (tgt[:, 0] <= w - 1) & (tgt[:, 1] >= 0) & (tgt[:, 1] <= h - 1)
             if inside.sum() < 4:
                 continue
-            pairs.append((ki.frame, kj.frame, grid[inside], tgt[inside]))
+            # Weighted by the shared fraction of the view: a pair that shares a sliver rests on
+            # few pixels and its transfer is an extrapolation (on the synthetic pans the
+            # unweighted adjustment made the far keyframes worse than the pass's chain).
+            pairs.append((ki.frame, kj.frame, grid[inside], tgt[inside], _overlap(m, w, h)))
     free = [q.frame for q in kfs if q.frame != 0]
     index = {f: i for i, f in enumerate(free)}
     if not pairs or not free:
@@ -699,6 +778,7 @@ def _adjust_keyframes(reg: _Registrar) -> dict[int, np.ndarray]:
     pj = np.concatenate([np.full(len(p[2]), slot[p[1]]) for p in pairs])
     all_pts = np.concatenate([p[2] for p in pairs])
     all_tgt = np.concatenate([p[3] for p in pairs])
+    all_w = np.repeat(np.concatenate([np.full(len(p[2]), p[4]) for p in pairs]), 2)
     tgt_h = np.concatenate([all_tgt, np.ones((len(all_tgt), 1))], axis=1)
 
     def poses(x: np.ndarray) -> np.ndarray:
@@ -719,12 +799,12 @@ def _adjust_keyframes(reg: _Registrar) -> dict[int, np.ndarray]:
         # kj pixel = H_j^{-1} H_i (ki pixel): compare with where the measurement says.
         tr = np.linalg.solve(ps[pj], ps[pi])
         q = np.einsum("nij,nj->ni", tr, tgt_h)
-        return (q[:, :2] / q[:, 2:3] - all_pts).ravel()
+        return (q[:, :2] / q[:, 2:3] - all_pts).ravel() * all_w
 
     n_res = sum(2 * len(p[2]) for p in pairs)
     sparsity = lil_matrix((n_res, 8 * len(free)), dtype=int)
     row = 0
-    for fi, fj, pts_j, _ in pairs:
+    for fi, fj, pts_j, *_ in pairs:
         rows = slice(row, row + 2 * len(pts_j))
         for f in (fi, fj):
             if f in index:
