@@ -13,7 +13,12 @@ import cv2
 import numpy as np
 import pytest
 
-from stages.preprocess.movers import blobs, mover_mask, previous_in_frame
+from stages.preprocess.movers import (
+    background_spread,
+    blobs,
+    mover_mask,
+    previous_in_frame,
+)
 from stages.preprocess.walker_config import MoverConfig
 
 H, W = 180, 240
@@ -99,6 +104,23 @@ def test_coverage_edges_beat_a_fixed_threshold(scene):
     with_edges = mover_mask(frame, bg, None, prev)
     assert iou(with_edges, cov >= 0.5) > iou(without, cov >= 0.5) + 0.01
     assert (with_edges & (cov < 0.3)).sum() < 0.5 * (without & (cov < 0.3)).sum()
+
+
+def test_a_precomputed_background_spread_gives_the_same_mask(scene):
+    """A static camera hands the same background (and its spread, computed once) to every
+    frame: the mask is the one computed from scratch, also on a window, and a spread that
+    does not apply (the background is gain-compensated first) is recomputed, not misused."""
+    bg, prev, frame, _ = scene
+    cfg = MoverConfig()
+    spread = background_spread(bg, cfg)
+    assert spread.shape == bg.shape and spread.dtype == np.uint8 and spread.any()
+    assert np.array_equal(mover_mask(frame, bg, None, prev, cfg, spread=spread), mover_mask(frame, bg, None, prev, cfg))
+    roi = (80.0, 30.0, 130.0, 160.0)
+    assert np.array_equal(mover_mask(frame, bg, None, prev, cfg, roi=roi, spread=spread),
+                          mover_mask(frame, bg, None, prev, cfg, roi=roi))
+    brighter = np.clip(frame.astype(np.float32) * 1.18, 0, 255).astype(np.uint8)
+    assert np.array_equal(mover_mask(brighter, bg, None, None, cfg, spread=spread), mover_mask(brighter, bg, None, None, cfg))
+    assert background_spread(bg, MoverConfig(tolerance_px=0.0)) is None
 
 
 def test_global_lighting_change_is_absorbed(scene):

@@ -29,14 +29,15 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 
+import threading
 import time
 
 import numpy as np
 
 from stages.preprocess.camera_fit import CameraFit, background_plane_corners, fit_camera
 from stages.preprocess.config import PreprocessConfig
-from stages.preprocess.mosaic import build_mosaic, mosaic_in_frame
-from stages.preprocess.movers import blobs, mover_mask, previous_in_frame
+from stages.preprocess.mosaic import build_mosaic, mosaic_in_frame, prepare_colour_tables
+from stages.preprocess.movers import background_spread, blobs, mover_mask, previous_in_frame
 from stages.preprocess.placement import Placement, place_walker
 from stages.preprocess.pursuit import HeadTorsoPursuit
 from stages.preprocess.registration import poor_frames, register_frames
@@ -102,12 +103,33 @@ def detect_movers(
     tracker = MoverTracker(fps, cfg.walker)
     n = motion.frame_count
 
+    # The background of the last homography seen, with its spread once a second frame shares
+    # it: a static camera's background (and its morphological spread, a third of the mask's
+    # cost) is the same in every frame.
+    last: list = [None]
+    lock = threading.Lock()
+
+    def background(k: int, shape: tuple[int, int]):
+        key = motion.to_reference[k].tobytes()
+        with lock:
+            hit = last[0]
+        if hit is not None and hit[0] == key:
+            if hit[3] is None:
+                hit = (*hit[:3], background_spread(hit[1], cfg.movers))
+                with lock:
+                    last[0] = hit
+            return hit[1:]
+        bg, valid = mosaic_in_frame(mosaic, motion, k, shape)
+        with lock:
+            last[0] = (key, bg, valid, None)
+        return bg, valid, None
+
     def mask_of(k: int, frame: np.ndarray, previous: np.ndarray | None):
-        bg, valid = mosaic_in_frame(mosaic, motion, k, frame.shape[:2])
+        bg, valid, spread = background(k, frame.shape[:2])
         prev = pvalid = None
         if previous is not None:
             prev, pvalid = previous_in_frame(previous, np.linalg.inv(motion.to_reference[k]) @ motion.to_reference[k - 1])
-        mask = mover_mask(frame, bg, valid, prev, cfg.movers, previous_valid=pvalid)
+        mask = mover_mask(frame, bg, valid, prev, cfg.movers, previous_valid=pvalid, spread=spread)
         return mask, blobs(mask, k)
 
     # The masks are independent per frame (OpenCV and numpy release the GIL): two workers
@@ -243,6 +265,8 @@ def preprocess(
         seconds[name] = round(now - clock, 3)
         clock = now
 
+    # colour-science's import (about a second) runs beside the registration, which needs none.
+    prepare_colour_tables()
     measured = register_frames(frames(), cfg.registration, bar("registration"), frame_count)
     provisional = fit_camera(measured, size[0], size[1], PROVISIONAL_DEPTH_M, cfg.camera_fit)
     motion = model_motion(measured, provisional, cfg)

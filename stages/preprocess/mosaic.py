@@ -35,13 +35,13 @@ in advance from the geometry alone (the registration is known before this pass):
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterable
 from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from pipeline.colourspace import linear_to_srgb8, srgb8_to_linear
 from stages.preprocess.config import MosaicConfig
 from stages.preprocess.pixels import homography_ours_to_cv
 from stages.preprocess.types import CameraMotion, Mosaic
@@ -49,11 +49,34 @@ from stages.preprocess.types import CameraMotion, Mosaic
 ProgressFn = Callable[[int, int], None]
 
 
+_TABLES_LOCK = threading.Lock()
+
+
 @lru_cache(maxsize=1)
+def _colour_tables() -> tuple[np.ndarray, np.ndarray]:
+    """(linear × 65535 → sRGB8 (65536,) uint8, sRGB8 → linear × 65535 (256,) uint16), from
+    pipeline.colourspace (colour-science), imported here: importing it takes about a second,
+    which `prepare_colour_tables` lets the registration pass hide."""
+    from pipeline.colourspace import linear_to_srgb8, srgb8_to_linear
+
+    encode = linear_to_srgb8(np.arange(65536, dtype=np.float64) / 65535.0)
+    decode = np.rint(srgb8_to_linear(np.arange(256, dtype=np.uint8)).astype(np.float64) * 65535.0).astype(np.uint16)
+    return encode, decode
+
+
+def prepare_colour_tables() -> threading.Thread:
+    """Start building the mosaic's colour tables (and importing colour-science) in a thread;
+    the first mosaic then finds them ready. Returns the (started) thread."""
+    thread = threading.Thread(target=_encode_lut, name="colour-tables")
+    thread.start()
+    return thread
+
+
 def _encode_lut() -> np.ndarray:
     """Linear × 65535 (uint16 index) → sRGB8, from pipeline.colourspace's encode: exact for
     linear values on that grid, at the cost of one gather."""
-    return linear_to_srgb8(np.arange(65536, dtype=np.float64) / 65535.0)
+    with _TABLES_LOCK:
+        return _colour_tables()[0]
 
 
 
@@ -360,22 +383,32 @@ def _median_inlier_mean(cols: np.ndarray, valid: np.ndarray, tol_codes: float) -
     c = cols.reshape(n, h * w, 3) if dense else cols.reshape(n, h * w, 3)[:, idx]
     v = valid.reshape(n, h * w) if dense else valid.reshape(n, h * w)[:, idx]
     cnt = count if dense else count[idx]
-    q = np.where(v[..., None], c, np.uint16(65535))
+    p = len(cnt)
+    # Invalid samples carry 65535 (they sort last): an OR with an all-ones word where invalid.
+    q = c | ((~v).view(np.uint8).astype(np.uint16) * np.uint16(65535))[..., None]
     srt = np.sort(np.ascontiguousarray(q.transpose(1, 2, 0)), axis=2)  # (P, 3, n)
     lo = (np.maximum(cnt, 1) - 1) // 2
     hi = np.maximum(cnt, 1) // 2
-    rows = np.arange(len(cnt))[:, None]
-    chans = np.arange(3)[None, :]
-    med = ((srt[rows, chans, lo[:, None]].astype(np.uint32) + srt[rows, chans, hi[:, None]]) // 2).astype(np.uint16)
+    med_lo = np.take_along_axis(srt, np.broadcast_to(lo[:, None, None], (p, 3, 1)), axis=2)[..., 0]
+    med_hi = np.take_along_axis(srt, np.broadcast_to(hi[:, None, None], (p, 3, 1)), axis=2)[..., 0]
+    med = ((med_lo.astype(np.uint32) + med_hi) // 2).astype(np.uint16)
     # Inlier band: ± tol sRGB code values around the median, as linear uint16 bounds.
     code = _encode_lut()[med].astype(np.int16)
     tol = int(round(tol_codes))
     lut = _linear16_lut()
-    band_lo = lut[np.clip(code - tol, 0, 255)]
-    band_hi = lut[np.clip(code + tol, 0, 255)]
-    inl = v & np.all((c >= band_lo) & (c <= band_hi), axis=-1)  # (n, P)
-    ninl = inl.sum(axis=0)
-    summ = np.einsum("npc,np->pc", c, inl, dtype=np.float64)
+    band_lo = lut[np.clip(code - tol, 0, 255)].reshape(p, 1, 3)
+    band_hi = lut[np.clip(code + tol, 0, 255)].reshape(p, 1, 3)
+    # Frame by frame in OpenCV (inRange: all three channels inside the band; accumulate: masked
+    # sum, exact for integers in float64): three times the speed of the numpy broadcast.
+    summ = np.zeros((p, 1, 3), np.float64)
+    ninl = np.zeros(p, np.int64)
+    for i in range(n):
+        ci = c[i].reshape(p, 1, 3)
+        inl = cv2.inRange(ci, band_lo, band_hi)
+        inl &= v[i].view(np.uint8).reshape(p, 1)
+        cv2.accumulate(ci, summ, mask=inl)
+        ninl += inl[:, 0] > 0
+    summ = summ.reshape(p, 3)
     mean = np.where(ninl[:, None] > 0, summ / np.maximum(ninl, 1)[:, None], med)
     res = np.clip(np.rint(mean), 0, 65535).astype(np.uint16)
     if dense:
@@ -385,10 +418,10 @@ def _median_inlier_mean(cols: np.ndarray, valid: np.ndarray, tol_codes: float) -
     return out.reshape(h, w, 3), count.reshape(h, w) > 0
 
 
-@lru_cache(maxsize=1)
 def _linear16_lut() -> np.ndarray:
     """sRGB code value → linear × 65535 (uint16), from pipeline.colourspace's decode."""
-    return np.rint(srgb8_to_linear(np.arange(256, dtype=np.uint8)).astype(np.float64) * 65535.0).astype(np.uint16)
+    with _TABLES_LOCK:
+        return _colour_tables()[1]
 
 
 _INTERPOLATION = {"nearest": cv2.INTER_NEAREST, "linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}

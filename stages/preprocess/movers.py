@@ -104,12 +104,26 @@ def _channel_max(e: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(row_max[:, 1::3])
 
 
-def _difference(f: np.ndarray, b: np.ndarray, tolerance: float) -> np.ndarray:
-    """uint8 (H, W): the largest channel difference, less `tolerance` × b's local range."""
+def _spread(b: np.ndarray, tolerance: float) -> np.ndarray | None:
+    """uint8 (H, W, 3): `tolerance` × b's local range (3×3 morphological gradient), or None."""
+    if tolerance <= 0:
+        return None
+    return cv2.convertScaleAbs(cv2.morphologyEx(b, cv2.MORPH_GRADIENT, _ONES3), alpha=float(tolerance))
+
+
+def background_spread(background: np.ndarray, config: MoverConfig) -> np.ndarray | None:
+    """The misregistration allowance of step 3 for `background` (uint8 (H, W, 3), or None when
+    `tolerance_px` is 0), for a caller that hands the same background to `mover_mask` for many
+    frames (a static camera): computed once, it saves a third of the mask's cost."""
+    return _spread(_check_image("background", background), float(config.tolerance_px))
+
+
+def _difference(f: np.ndarray, b: np.ndarray, tolerance: float, spread: np.ndarray | None = None) -> np.ndarray:
+    """uint8 (H, W): the largest channel difference, less `tolerance` × b's local range
+    (`spread`, when the caller has it already)."""
     e = cv2.absdiff(f, b)
     if tolerance > 0:
-        spread = cv2.morphologyEx(b, cv2.MORPH_GRADIENT, _ONES3)
-        e = cv2.subtract(e, cv2.convertScaleAbs(spread, alpha=float(tolerance)))
+        e = cv2.subtract(e, _spread(b, tolerance) if spread is None else spread)
     return _channel_max(e)
 
 
@@ -259,6 +273,7 @@ def mover_mask(
     config: MoverConfig = MoverConfig(),
     previous_valid: np.ndarray | None = None,
     roi: tuple[float, float, float, float] | None = None,
+    spread: np.ndarray | None = None,
 ) -> np.ndarray:
     """Foreground (mover) mask of one frame.
 
@@ -275,6 +290,9 @@ def mover_mask(
             whole frame, so inside the window the mask equals the whole-frame one except for
             regions that reach beyond the grown window. For a second pass that only needs the
             walker (its box from `WalkerTrack.bbox`): about a fifth of the cost.
+        spread: `background_spread(background, config)` of this very background, or None
+            (computed here). Used only where the background is taken as it is (no gain
+            compensation or blur applies to it in this frame); the mask is the same either way.
 
     Returns:
         bool (H, W): True on movers (the walker and any other moving thing).
@@ -290,8 +308,12 @@ def mover_mask(
         previous_frame = _check_image("previous_frame", previous_frame, shape)
         pvalid = _check_mask("previous_valid", previous_valid, shape)
     stats = _frame_stats(frame, background, valid, previous_frame, pvalid, config)
+    if spread is not None and (stats.gain != 1.0 or config.blur_sigma_px > 0 or config.tolerance_px <= 0):
+        spread = None  # the background changes before the difference: its spread with it
+    if spread is not None:
+        spread = _check_image("spread", spread, shape)
     if roi is None:
-        return _mask(frame, background, valid, previous_frame, pvalid, config, stats, shape)
+        return _mask(frame, background, valid, previous_frame, pvalid, config, stats, shape, spread)
     h, w = shape
     rx0, ry0, rx1, ry1 = (float(v) for v in roi)
     gx, gy = 0.25 * (rx1 - rx0) + 8, 0.25 * (ry1 - ry0) + 8
@@ -302,11 +324,13 @@ def mover_mask(
         return out
     win = (slice(y0, y1), slice(x0, x1))
     crop = lambda a: None if a is None else np.ascontiguousarray(a[win])
-    out[win] = _mask(crop(frame), crop(background), crop(valid), crop(previous_frame), crop(pvalid), config, stats, shape)
+    out[win] = _mask(crop(frame), crop(background), crop(valid), crop(previous_frame), crop(pvalid), config, stats,
+                     shape, crop(spread))
     return out
 
 
-def _mask(f, b, valid, p, pvalid, cfg: MoverConfig, stats: _FrameStats, full_shape: tuple[int, int]) -> np.ndarray:
+def _mask(f, b, valid, p, pvalid, cfg: MoverConfig, stats: _FrameStats, full_shape: tuple[int, int],
+          spread: np.ndarray | None = None) -> np.ndarray:
     """The mask of (a window of) a frame; sizes scale with the whole raster `full_shape`."""
     h, w = full_shape
     shape = f.shape[:2]
@@ -315,7 +339,7 @@ def _mask(f, b, valid, p, pvalid, cfg: MoverConfig, stats: _FrameStats, full_sha
         b = cv2.GaussianBlur(b, (0, 0), cfg.blur_sigma_px)
     if stats.gain != 1.0:
         b = cv2.convertScaleAbs(b, alpha=stats.gain)
-    diff = _difference(f, b, float(cfg.tolerance_px))
+    diff = _difference(f, b, float(cfg.tolerance_px), spread)
     if valid is not None:
         diff[~valid] = 0
     t_low, t_high = stats.t_low, stats.t_high
