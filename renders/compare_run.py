@@ -84,7 +84,15 @@ DEFAULT_SPP = 16
 """Samples per pixel of the stage render. Mitsuba's independent sampler leaves per-pixel noise
 that counts as error against the video: on the synthetic panzoom shot (320x240, rendered at
 16 spp) the truth stage scores 37.5 dB at 4 spp, 39.5 dB at 8 and 41.6 dB at 32, so at the
-renderer's default of 4 the noise alone would sit near the 35 dB acceptance line."""
+renderer's default of 4 the noise alone would sit near the 35 dB acceptance line.
+A stratified sampler is closer to the converged image with fewer samples (real clip's capture,
+640x360, frames 60/100/140, PSNR against a 256-sample render: independent 16 spp 46.2 dB,
+multijitter 4 spp 48.5 dB, 8 spp 53.1 dB), but the synthetic resynthesis figures
+(tests/test_resynthesis.py) came out lower with it (multijitter 4: 34.96 / 28.03 dB, 8:
+35.03 / 28.13 dB, against 35.16 / 28.18 dB with independent 16; that video was rendered with
+the independent sampler, seeded by frame like this render), so the default stays."""
+DEFAULT_SAMPLER = "independent"
+"""Mitsuba sampler of the stage render (`renders.scene.SAMPLERS`)."""
 SILHOUETTE_SPP = 4
 """Samples per pixel of the silhouette render (at most the stage render's): a silhouette is
 thresholded at half coverage, more samples only move its edge pixels."""
@@ -329,6 +337,7 @@ def compare_stage(
     progress: ProgressFn | None = None,
     variant: str = "auto",
     threads: int | None = None,
+    sampler: str = DEFAULT_SAMPLER,
 ) -> dict:
     """Render `stage_path`, score it against `video_path` per frame and write the results.
 
@@ -344,6 +353,7 @@ def compare_stage(
             stage frame (default: the run directory's `masks/`).
         progress: called as progress(done, total) after each frame.
         variant, threads: Mitsuba variant and Dr.Jit threads (`renders.render.render_frames`).
+        sampler: Mitsuba sampler of the stage render (`renders.scene.SAMPLERS`).
 
     Returns:
         The compare.json content (keys in the module docstring).
@@ -367,12 +377,12 @@ def compare_stage(
     variant = variants.choose_variant(variant)
     if variant.startswith(("llvm", "cuda")):  # image and silhouette from one render per frame
         both = render_with_silhouettes(plan.stage, frames=plan.frames, size=plan.size, spp=spp, variant=variant,
-                                       threads=threads, report=settings)
+                                       threads=threads, report=settings, sampler=sampler)
         job, sil_render = both.render, None
         rendered = iter(both)
     else:  # scalar: a Python integrator per ray would be far slower than a second render
         job = render_frames(plan.stage, frames=plan.frames, size=plan.size, spp=spp, variant=variant,
-                            threads=threads, report=settings)
+                            threads=threads, report=settings, sampler=sampler)
         sil = render_silhouettes(plan.stage, frames=job.frames, size=(job.width, job.height),
                                  spp=min(spp, SILHOUETTE_SPP), variant=job.variant, threads=threads)
         sil_render = sil.render
@@ -464,4 +474,4 @@ def compare_stage(
     return result
 
 
-__all__ = ["DEFAULT_SPP", "FORMAT", "METRICS", "PSNR_MAX_DB", "VERSION", "compare_stage", "contact_frames"]
+__all__ = ["DEFAULT_SAMPLER", "DEFAULT_SPP", "FORMAT", "METRICS", "PSNR_MAX_DB", "VERSION", "compare_stage", "contact_frames"]

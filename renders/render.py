@@ -34,7 +34,14 @@ from pipeline.usd import prims
 from pipeline.usd.shot_info import read_resolution
 from pipeline.usd.stage import frame_range, open_stage
 from renders import variants
-from renders.scene import camera_params, load_scene, mesh_layout, scene_dict, shape_key
+from renders.scene import (
+    SAMPLERS,
+    camera_params,
+    load_scene,
+    mesh_layout,
+    scene_dict,
+    shape_key,
+)
 from renders.shot_reader import ShotData, read_shot
 
 DEFAULT_SPP = 4
@@ -165,11 +172,15 @@ class FrameRender:
         progress: ProgressFn | None = None,
         report: dict | None = None,
         limits: Limits | None = None,
+        sampler: str = "independent",
     ):
         start = time.perf_counter()
         limits = limits or Limits()
         if not isinstance(spp, int) or not 1 <= spp <= MAX_SPP:
             raise UsageError(f"spp must be an integer in 1..{MAX_SPP}, got {spp}")
+        if sampler not in SAMPLERS:
+            raise UsageError(f"unknown sampler {sampler!r}; valid: {', '.join(SAMPLERS)}")
+        self.sampler = sampler
         if threads is not None and (not isinstance(threads, int) or threads < 1):
             raise UsageError(f"threads must be a positive integer, got {threads}")
         stage = open_stage(Path(stage_path))
@@ -184,7 +195,7 @@ class FrameRender:
         self._mi = variants.activate(self.variant)
         self._apply_threads()
         try:
-            self._scene = load_scene(scene_dict(self.shot, 0))
+            self._scene = load_scene(scene_dict(self.shot, 0, sampler))
         except RuntimeError as exc:  # Mitsuba's own checks of what the stage held (its plugins' messages)
             raise BadInputError(f"{stage_path}: Mitsuba cannot build a scene from the stage ({_mitsuba_reason(exc)})") \
                 from None
@@ -205,6 +216,7 @@ class FrameRender:
             "width": self.width,
             "height": self.height,
             "spp": self.spp,
+            "sampler": self.sampler,
             "frames": [self.frames.start, self.frames.stop],
             "seed": "frame index",
             "integrator": "direct, emitter samples 0 (unlit: emitted texture only)",
@@ -273,6 +285,7 @@ def render_frames(
     progress: ProgressFn | None = None,
     report: dict | None = None,
     limits: Limits | None = None,
+    sampler: str = "independent",
 ) -> FrameRender:
     """Render `stage_path` through /Shot/Camera, one frame at a time.
 
@@ -287,6 +300,7 @@ def render_frames(
         progress: called as progress(done, total) after each frame.
         report: a dict to fill with `FrameRender.settings()` (variant, size, spp, frames…).
         limits: size caps (pipeline.limits.Limits: raster, frames, texture pixels); None: defaults.
+        sampler: Mitsuba sampler, one of `renders.scene.SAMPLERS` (default: independent).
 
     Returns:
         An iterator of (frame index, linear Rec.709 RGB float32 (H, W, 3)) whose `.variant`
@@ -297,4 +311,4 @@ def render_frames(
         UsageError: bad frames, size, spp, threads or variant.
         BadInputError: a missing or unreadable stage, or one that cannot be rendered.
     """
-    return FrameRender(stage_path, frames, size, spp, variant, threads, progress, report, limits)
+    return FrameRender(stage_path, frames, size, spp, variant, threads, progress, report, limits, sampler)

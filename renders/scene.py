@@ -50,6 +50,11 @@ MITSUBA_FROM_USD_CAMERA = np.diag([-1.0, 1.0, -1.0, 1.0])
 DOUBLE_SIDED_OFFSET = 1e-4
 """Back copy of a double-sided mesh: set back by this fraction of the mesh's bounding-box diagonal."""
 
+SAMPLERS: tuple[str, ...] = ("independent", "multijitter")
+"""Mitsuba samplers a render may use: `independent` (the default) draws each pixel's samples
+independently; `multijitter` (correlated multi-jittered) stratifies them, so fewer samples give
+the same antialiasing noise (`renders.compare_run.DEFAULT_SPP` says how much)."""
+
 INTEGRATOR = {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1}
 """Directly visible emission only: the unlit look. `direct` returns the emission of the surface
 each camera ray hits plus BSDF-sampled light from other emitters; Mitsuba gives a shape that
@@ -74,8 +79,9 @@ def camera_params(camera: CameraTrack, index: int) -> dict:
     }
 
 
-def sensor_dict(camera: CameraTrack, index: int = 0) -> dict:
-    """The `perspective` sensor (with its film) for frame number `index` of `camera`."""
+def sensor_dict(camera: CameraTrack, index: int = 0, sampler: str = "independent") -> dict:
+    """The `perspective` sensor (with its film and a `sampler` of `SAMPLERS`) for frame number
+    `index` of `camera`."""
     p = camera_params(camera, index)
     near, far = camera.clipping
     return {
@@ -95,7 +101,7 @@ def sensor_dict(camera: CameraTrack, index: int = 0) -> dict:
             "pixel_format": "rgb",
             "component_format": "float32",
         },
-        "sampler": {"type": "independent", "sample_count": 1},
+        "sampler": {"type": sampler, "sample_count": 1},
     }
 
 
@@ -176,14 +182,15 @@ def shape_key(index: int) -> str:
     return f"mesh{index:03d}"
 
 
-def scene_dict(shot: ShotData, index: int = 0) -> dict:
-    """The whole scene for frame number `index` of `shot`, as plain Python/numpy values.
+def scene_dict(shot: ShotData, index: int = 0, sampler: str = "independent") -> dict:
+    """The whole scene for frame number `index` of `shot`, as plain Python/numpy values
+    (`sampler`: one of `SAMPLERS`).
 
     Shapes appear as `{"type": "walkcap_mesh", "name", "positions", "texcoords", "faces",
     "emitter"}` entries keyed by `shape_key(i)`; `load_scene` turns them into `mi.Mesh`
     objects (Mitsuba has no plugin that takes arrays).
     """
-    d: dict = {"type": "scene", "integrator": dict(INTEGRATOR), "sensor": sensor_dict(shot.camera, index)}
+    d: dict = {"type": "scene", "integrator": dict(INTEGRATOR), "sensor": sensor_dict(shot.camera, index, sampler)}
     for i, surface in enumerate(shot.surfaces):
         layout = mesh_layout(surface)
         d[shape_key(i)] = {

@@ -274,11 +274,12 @@ def render_with_silhouettes(
     variant: str = "auto",
     threads: int | None = None,
     report: dict | None = None,
+    sampler: str = "independent",
 ) -> RenderWithSilhouettes:
     """Render `stage_path` and its walker's silhouette in one pass per frame (JIT variants).
 
     Args and errors as `renders.render.render_frames` (`report` gets its settings, with the
-    integrator named). The image is what `render_frames` renders (the same emitted texels at
+    integrator named; `sampler` as there). The image is what `render_frames` renders (the same emitted texels at
     the same sample positions, to a float rounding); the silhouette is True where more than
     half of a pixel's samples hit a mesh under /Shot/Walker.
 
@@ -287,7 +288,7 @@ def render_with_silhouettes(
     """
     from pipeline.errors import UsageError
 
-    render = _CoverageRender(stage_path, frames, size, spp, variant, threads, None, report)
+    render = _CoverageRender(stage_path, frames, size, spp, variant, threads, None, report, sampler=sampler)
     if not render.variant.startswith(("llvm", "cuda")):
         raise UsageError(f"one-pass silhouettes need a JIT variant (llvm/cuda), not {render.variant}")
     if report is not None:

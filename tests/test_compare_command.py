@@ -46,7 +46,9 @@ def shot(tmp_path_factory):
 
 
 def _compare(shot, video, out, **kw):
-    return compare_run.compare_stage(shot["stage"], video, out, spp=SPP, variant=VARIANT, **kw)
+    # The videos were rendered by render_frames (independent sampler): compare the same way, so
+    # that a video of the stage is met by the very same samples.
+    return compare_run.compare_stage(shot["stage"], video, out, spp=SPP, variant=VARIANT, sampler="independent", **kw)
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +76,7 @@ def test_a_video_rendered_from_the_stage_scores_near_exact(good):
     assert json.loads((out / "compare.json").read_text()) == result
     assert result["format"] == "walkcap-compare" and result["version"] == 1
     assert result["size"] == [160, 120] and result["render"]["spp"] == SPP
+    assert result["render"]["sampler"] == "independent"
 
 
 def test_a_shot_one_frame_late_scores_clearly_lower(shot, good, tmp_path):

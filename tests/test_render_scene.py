@@ -11,6 +11,7 @@ from pxr import Gf, Usd, UsdGeom
 
 from pipeline.camera_model import CameraTrack, look_at
 from pipeline.colourspace import linear_to_srgb8, srgb8_to_linear
+from pipeline.errors import UsageError
 from pipeline.images import write_linear_exr
 from pipeline.usd.materials import author_texture_material, bind_material
 from pipeline.usd.stage import open_stage
@@ -77,6 +78,26 @@ def test_scene_dict_is_plain_data_with_flipped_v_and_deindexed_meshes():
     radiance = mesh["emitter"]["radiance"]
     assert mesh["emitter"]["type"] == "area" and radiance["raw"] is False and radiance["wrap_mode"] == "clamp"
     assert emitter_dict(flat_texture())["radiance"]["data"].dtype == np.uint8
+
+
+def test_sampler_is_chosen_by_name(tmp_path):
+    track = _front_camera()
+    pts = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
+    tris = np.array([[0, 1, 2], [0, 2, 3]], np.int32)
+    surface = Surface("/Shot/Q", pts, tris, QUAD_ST[tris].astype(np.float32), flat_texture((10, 20, 30)),
+                      np.eye(4)[None])
+    shot = ShotData("x.usda", range(1), track, (surface,))
+    assert scene_dict(shot, 0)["sensor"]["sampler"]["type"] == "independent"
+    assert scene_dict(shot, 0, "multijitter")["sensor"]["sampler"]["type"] == "multijitter"
+    stage, layer = new_stage(tmp_path, track)
+    quad(stage, "/Shot/Card", pts, QUAD_ST)
+    path = save(stage, layer)
+    with pytest.raises(UsageError, match="unknown sampler 'halton'; valid: independent, multijitter"):
+        render_frames(path, frames=range(1), spp=1, variant="scalar_rgb", sampler="halton")
+    job = render_frames(path, frames=range(1), spp=4, variant="scalar_rgb", sampler="multijitter")
+    assert job.settings()["sampler"] == "multijitter"
+    (_, image), = list(job)
+    assert image.shape == (72, 96, 3) and np.isfinite(image).all()
 
 
 def test_double_sided_mesh_gets_a_reversed_copy_set_back_along_its_normal():
