@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
-STAGE_VERSION = 2
+STAGE_VERSION = 3
 """2: hypothesis search (local phase, limb grids) before the refinement; part widths measured
 on the mask and authored as the part meshes."""
 

@@ -191,8 +191,12 @@ class TrackConfig:
     parts to it (shape): clothes and build differ from the body model's. The scales are
     authored as the part meshes of this stage's layer."""
 
-    width_limits: tuple[float, float] = (0.7, 1.8)
-    """Every width scale is clipped to this range."""
+    width_limits: tuple[float, float] = (0.7, 1.5)
+    """Every width scale is clipped to this range. A scale widens a whole tapered part, while
+    clothes widen one end (a T-shirt sleeve the shoulder, not the elbow): on the real Sports2D
+    clip the upper arm's measurement ran to 1.8, where its elbow end covers background. At a
+    cap of 1.5 the silhouette IoU rose 0.761 → 0.778 and the walker-box PSNR 23.76 → 23.88 dB
+    (the torso's 1.45 and the head's 1.20 stay below it)."""
 
     width_frames: int = 60
     """Measurements kept per width group; then its scale is final."""
