@@ -54,15 +54,23 @@ def test_capture_recovers_period_and_phase(case, shot_root, tmp_path, request):
 
 @pytest.mark.realdata
 def test_real_clip_period_and_silhouette(shared_data, tmp_path):
-    """Sports2D: the period within 5 % of the counted rhythm; the walker rendered from the
-    composed stage overlaps the detected walker mask (median IoU over the frames where she is
-    fully in view)."""
+    """Sports2D, captured up to recognize (as tests/test_track_realdata does before tracking):
+    the period within 5 % of the counted rhythm; the walker rendered from the composed stage
+    (recognize over preprocess, nothing refined yet) overlaps the detected walker mask with a
+    median IoU of at least 0.6 over the frames where she is fully in view (issue 4)."""
+    from pipeline.capture_config import CaptureConfig
     from pipeline.mask_video import iter_masks
+    from pipeline.model_layer import MODEL_SPEC
+    from pipeline.runner import capture as run_capture
+    from stages.preprocess import SPEC as PREPROCESS
+    from stages.recognize import SPEC as RECOGNIZE
     from tests.support.truth import walker_masks
 
     out = tmp_path / "run"
-    run = capture(shared_data / "video" / "sports2d_demo.mp4", out)
-    period = run["stages"]["recognize"]["quality"]["period_frames"]
+    run = run_capture(shared_data / "video" / "sports2d_demo.mp4", out, CaptureConfig(), [PREPROCESS, RECOGNIZE],
+                      MODEL_SPEC, progress_enabled=False)
+    rec = run["stages"]["recognize"]["quality"]
+    period = rec["period_frames"]
     err = (period - COUNTED_CYCLE_FRAMES) / COUNTED_CYCLE_FRAMES
     visible = run["stages"]["preprocess"]["per_frame"]["walker_fully_visible"]
     w, h = run["input"]["processing_size"]
@@ -70,14 +78,16 @@ def test_real_clip_period_and_silhouette(shared_data, tmp_path):
     ious = [float((m & detected[k]).sum() / max(1, (m | detected[k]).sum()))
             for k, m in walker_masks(out / "walker.usda", tmp_path / "work", size=(w, h)) if visible[k]]
     print(f"[sports2d] period {period:.2f} frames vs {COUNTED_CYCLE_FRAMES:.2f} counted ({100 * err:+.2f} %); "
-          f"silhouette IoU over {len(ious)} fully visible frames: median {np.median(ious):.3f}, "
-          f"p10 {np.percentile(ious, 10):.3f}")
+          f"recognize-alone silhouette IoU over {len(ious)} fully visible frames: median {np.median(ious):.3f}, "
+          f"p10 {np.percentile(ious, 10):.3f}; widths torso {rec['width_scale_torso']:.2f}, "
+          f"upper arm {rec['width_scale_upper_arm']:.2f}")
     (tmp_path / "figures.json").write_text(json.dumps({"period": period, "iou": ious}))
     assert abs(err) <= 0.05
-    assert len(ious) >= 90
-    # Issue 4 asks for a median of 0.6 after recognition alone; the prior's poses reach 0.53 on
-    # this clip (limb placement, not the mask's edge: see the issue note). Guard what we have.
-    assert np.median(ious) >= 0.5
+    assert len(ious) >= 80
+    # 0.56 with the body model's widths; her loose T-shirt and hair make the torso, upper arms
+    # and head a fifth to four fifths wider, which the shape fit measures (0.62 measured).
+    assert np.median(ious) >= 0.6
+    assert rec["width_scale_torso"] > 1.2
 
 
 def test_capture_is_byte_identical_across_runs(shot_root, tmp_path):

@@ -1,16 +1,18 @@
 """The recognize stage's USD edge: what it reads from the composed stage and what its layer holds
 (in-memory layers over a small valid stage from tests/support/stages)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
-from pxr import Sdf, Usd, UsdSkel
+from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
 from pipeline.usd.camera import read_camera
 from pipeline.usd.shot_info import read_gait
 from pipeline.usd.stage import set_layer_metadata, set_root_metadata
-from pipeline.usd.walker import joint_world_positions, read_motion
+from pipeline.usd.walker import joint_world_positions, read_motion, root_track_world
 from schemas.body import Body
 from schemas.gait import load_gait_prior
 from stages.preprocess.usd import root_track_motion
@@ -130,3 +132,36 @@ def test_recognize_quality_is_a_fraction():
     r = fake_result(12)
     assert 0.0 <= recognize_quality(r) <= 1.0
     assert recognize_quality(r) == pytest.approx(0.9 * (0.5 + 0.5 * 0.98))
+
+
+def test_widths_and_root_offset_reach_the_composed_stage(shot):
+    """A result with part widths and a torso-centre correction: the part meshes in this layer
+    are as much wider, and the root moves by the offset along the walker's forward axis and up."""
+    stage, layer = over(shot)
+    inputs = read_inputs(stage, range(FRAMES), (1, 1))
+    _, root_before, forward = root_track_world(stage, range(FRAMES), inputs.motion)
+    scales = np.ones(12)
+    scales[0] = 1.5  # the torso
+    offset = np.stack([np.linspace(0.0, 0.04, FRAMES), np.full(FRAMES, -0.02)], axis=1)
+    result = replace(fake_result(FRAMES), width_scales=scales, root_offset=offset)
+    author_recognize_layer(stage, inputs, result)
+    torso = UsdGeom.Mesh(stage.GetPrimAtPath(prims.part_mesh_path("torso")))
+    arm = UsdGeom.Mesh(stage.GetPrimAtPath(prims.part_mesh_path("l_upper_arm")))
+    assert layer.GetAttributeAtPath(torso.GetPointsAttr().GetPath()) is not None
+    model = Usd.Stage.Open(str(shot))
+    def x_extent(mesh_path, s):  # the torso's in-plane semi-axis is along the skeleton's X
+        pts = np.asarray(UsdGeom.Mesh(s.GetPrimAtPath(mesh_path)).GetPointsAttr().Get())
+        return np.ptp(pts[:, 0])
+    torso_path, arm_path = prims.part_mesh_path("torso"), prims.part_mesh_path("l_upper_arm")
+    assert x_extent(torso_path, stage) == pytest.approx(1.5 * x_extent(torso_path, model), rel=0.02)
+    np.testing.assert_allclose(np.asarray(arm.GetPointsAttr().Get()),
+                               np.asarray(UsdGeom.Mesh(model.GetPrimAtPath(arm_path)).GetPointsAttr().Get()), atol=1e-6)
+    _, root_after, _ = root_track_world(stage, range(FRAMES), read_motion(stage, range(FRAMES)))
+    fwd = forward - forward[:, 1:2] * np.array([0.0, 1.0, 0.0])
+    fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
+    moved = root_after - root_before
+    np.testing.assert_allclose(np.einsum("ta,ta->t", moved, fwd), offset[:, 0], atol=1e-5)
+    np.testing.assert_allclose(moved[:, 1], offset[:, 1], atol=1e-5)
+    # The SkelRoot's extent covers the wider torso at every frame.
+    ext = UsdGeom.Boundable(stage.GetPrimAtPath(prims.WALKER)).GetExtentAttr()
+    assert len(layer.ListTimeSamplesForPath(ext.GetPath())) == FRAMES

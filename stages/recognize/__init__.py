@@ -4,24 +4,28 @@ The walker of every frame is compared with P model walkers (the body model drive
 prior) through the phase-filtered, distance-weighted similarity of eq. 8; the per-frame best
 poses are fitted by a robust, wrap-aware line (eq. 9) whose left/right ambiguity is resolved
 from occlusion contours and perspective. Writes `layers/recognize.usda` (gait period, phase,
-per-frame pose, anchors, fit quality, and the joint animation Θ_fit on the preprocess root
-track) and `report/recognize_similarity.png`.
+per-frame pose, anchors, fit quality, the joint animation Θ_fit on the preprocess root track
+moved by the torso-centre correction, and the part meshes at the walker's own widths) and
+`report/recognize_similarity.png`.
 
 Modules: `config` (RecognizeConfig), `model_walker` (canonical raster, analytic rasterisation),
 `maps` (Γ_M eq. 5, Φ_M eq. 6, data edges and phase), `similarity` (eq. 8), `posture_fit`
-(p_sim, eq. 9, left/right), `core` (the pure pipeline), `plot`, `usd` (the stage's USD edge).
+(p_sim, eq. 9, left/right), `shape_fit` (the walker's part widths and torso-centre corrections
+from its mask), `core` (the pure pipeline), `plot`, `usd` (the stage's USD edge).
 """
 
 from __future__ import annotations
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
-STAGE_VERSION = 1
+STAGE_VERSION = 2
 PLOT_FILE = "report/recognize_similarity.png"
 
 
 def run(ctx: StageContext) -> StageOutcome:
     """Recognize the walker's gait in `ctx.source` and author this stage's layer into `ctx.stage`."""
+    import numpy as np
+
     from pipeline.errors import BadInputError
     from pipeline.mask_video import iter_stage_masks
     from pipeline.usd.prims import WALKER_MASKS
@@ -29,6 +33,7 @@ def run(ctx: StageContext) -> StageOutcome:
     from stages.recognize.config import RecognizeConfig
     from stages.recognize.core import recognize
     from stages.recognize.plot import write_similarity_plot
+    from stages.recognize.shape_fit import PART_GROUP, WIDTH_GROUPS
     from stages.recognize.usd import (
         author_recognize_layer,
         read_inputs,
@@ -70,12 +75,18 @@ def run(ctx: StageContext) -> StageOutcome:
         "lr_confidence": fit.lr_confidence,
         "lr_margin": fit.lr_margin,
         "lr_agreement": fit.lr_agreement,
+        "shape_iou_before": result.shape_iou[0],
+        "shape_iou": result.shape_iou[1],
     }
+    for i, group in enumerate(WIDTH_GROUPS):  # left and right parts share a group's scale
+        quality[f"width_scale_{group}"] = float(result.width_scales[int(np.argmax(PART_GROUP == i))])
     per_frame = {
         "p_sim": [round(float(v), 5) for v in result.p_sim],
         "p_fit": [round(float(v), 5) for v in fit.p_fit],
         "similarity_peak": [round(float(v), 5) for v in result.peak],
         "fit_weight": [round(float(v), 4) for v in fit.weight],
+        "root_offset_forward_m": [round(float(v), 5) for v in result.root_offset[:, 0]],
+        "root_offset_up_m": [round(float(v), 5) for v in result.root_offset[:, 1]],
     }
     return StageOutcome(files=(PLOT_FILE,), quality={k: float(v) for k, v in quality.items()},
                         per_frame=per_frame, warnings=tuple(warnings))

@@ -118,6 +118,34 @@ class RecognizeConfig:
     """Frames with fewer data edge pixels in the walker's region are not used in the fit
     (the walker is absent, hidden or too small)."""
 
+    shape_fit: bool = True
+    """Fit, once per shot, what the gait prior does not say and the posture does not change
+    (stages.recognize.shape_fit): each part group's in-plane width (the walker's clothes and
+    build; left and right share one) and, per frame, a small correction of the torso centre
+    (the root track's error), both maximising the model silhouette's overlap with the walker
+    mask. The posture stays Θ_M(p_fit(k)). Needs the walker masks; off without them."""
+
+    shape_frames: int = 48
+    """Frames (evenly spaced over those the gait line fitted) the width fit uses: bounds its
+    cost and memory, not its result much (the widths are one set per shot)."""
+
+    width_range: tuple[float, float] = (0.7, 2.0)
+    """Admissible in-plane width scales of a part (1: the body model's)."""
+
+    root_search_px: int = 2
+    """Placement in the shape fit: each frame's model translation is searched within this
+    radius (canonical pixels) of eq. 8's translation at p_fit(k), maximising the silhouette
+    overlap (so that the widths are not made to cover the root track's errors); 0 keeps eq. 8's
+    translation."""
+
+    root_correction: str = "off"
+    """What the shape fit's model translations move in the root track: "off" (the root track
+    stays preprocess's), "shot" (one constant offset, the median over the fitted frames),
+    "frame" (every frame's own translation, interpolated over frames without a usable mask).
+    On the Sports2D clip they raise recognition's own silhouette IoU (0.62 off, 0.64 shot,
+    0.66 frame) but the track stage, whose own torso-centre correction is regularised towards
+    this root, ends lower from them (0.761 off, 0.755 shot, 0.757 frame): off by default."""
+
     batch_frames: int = 32
     """Frames processed together (one tensor batch); bounds memory, not results."""
 
@@ -154,5 +182,11 @@ class RecognizeConfig:
             raise ValueError("obliquity_step must be >= 0")
         if self.coarse_poses < 1 or self.threads < 0:
             raise ValueError("coarse_poses must be >= 1 and threads >= 0")
+        if self.shape_frames < 3 or self.root_search_px < 0:
+            raise ValueError("shape_frames must be >= 3 and root_search_px >= 0")
+        if self.root_correction not in ("off", "shot", "frame"):
+            raise ValueError(f"root_correction {self.root_correction!r}: one of 'off', 'shot', 'frame'")
+        if not 0.0 < self.width_range[0] <= 1.0 <= self.width_range[1]:
+            raise ValueError(f"width_range {self.width_range}: need 0 < low <= 1 <= high")
         if self.batch_frames < 1:
             raise ValueError("batch_frames must be >= 1")

@@ -22,14 +22,19 @@ Pipeline, per shot:
 4. p_sim(k) = argmax_p s(k, p); the robust, wrap-aware line fit (eq. 9) with the left/right
    choice (posture_fit); Θ_fit(k) = Θ_M(p_fit(k)).
 
-Memory is O(frames × P) for the similarity matrix plus one batch of canonical frames.
+5. The shape fit (shape_fit): each part group's width and each frame's torso-centre correction
+   from the walker masks, kept packed in the canonical raster while streaming.
+
+Memory is O(frames × P) for the similarity matrix (256 bytes a frame at P = 64), under a
+kilobyte a frame of packed canonical masks, and one batch of canonical frames.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
 import cv2
@@ -54,6 +59,8 @@ from stages.recognize.model_walker import (
     canonical_frame,
     model_edges,
     prior_model_walkers,
+    render_silhouettes,
+    template_poses,
 )
 from stages.recognize.posture_fit import (
     GaitFit,
@@ -62,6 +69,7 @@ from stages.recognize.posture_fit import (
     peak_poses,
     peak_prominence,
 )
+from stages.recognize.shape_fit import best_shifts, fit_widths
 from stages.recognize.similarity import (
     chance_similarity,
     phase_table,
@@ -303,6 +311,48 @@ def build_templates(
     return Templates(frame, walkers, edges, gamma, phi, table, support)
 
 
+class TemplateSets(Mapping[int, Templates]):
+    """Template sets per obliquity group, built on first use and kept `capacity` at a time.
+
+    A set costs ~40 MB (mostly the (K·H·W, P) look-up table); frames arrive in order and their
+    group changes slowly as the walker crosses the view, so a few recent sets serve every batch
+    and memory does not grow with the number of views a long shot shows. A set evicted and
+    needed again is rebuilt (the same bytes: building is deterministic).
+
+    Args:
+        build: group → its template set.
+        groups: every group that may be asked for (the mapping's keys).
+        capacity: sets kept at once.
+    """
+
+    def __init__(self, build: Callable[[int], Templates], groups: Iterable[int], capacity: int = 2) -> None:
+        self._build = build
+        self._keys = tuple(sorted({int(g) for g in groups}))
+        self._capacity = max(int(capacity), 1)
+        self._sets: OrderedDict[int, Templates] = OrderedDict()
+        self.builds = 0
+        """How many sets were built (rebuilds included)."""
+
+    def __getitem__(self, group: int) -> Templates:
+        group = int(group)
+        if group not in self._keys:
+            raise KeyError(group)
+        if group in self._sets:
+            self._sets.move_to_end(group)
+            return self._sets[group]
+        while len(self._sets) >= self._capacity:
+            self._sets.popitem(last=False)
+        t = self._sets[group] = self._build(group)
+        self.builds += 1
+        return t
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+
 # ---------------------------------------------------------------------------- result
 
 
@@ -325,6 +375,10 @@ class RecognizeResult:
         complement_anchors: frames nearest p_fit = ½.
         view: the view geometry the templates used.
         notes: human-readable remarks (for run.json warnings).
+        width_scales: (12,) each part's fitted in-plane width scale (joint order; ones when the
+            shape fit is off or has no masks).
+        root_offset: (N, 2) the torso-centre correction (forward, up) in metres, walker axes.
+        shape_iou: (before, after) median canonical silhouette IoU of the width-fit frames.
     """
 
     poses: np.ndarray
@@ -341,6 +395,9 @@ class RecognizeResult:
     complement_anchors: list[int]
     view: ViewGeometry
     notes: tuple[str, ...] = field(default=())
+    width_scales: np.ndarray = field(default_factory=lambda: np.ones(12))
+    root_offset: np.ndarray | None = None
+    shape_iou: tuple[float, float] = (float("nan"), float("nan"))
 
 
 # ---------------------------------------------------------------------------- the stage core
@@ -361,10 +418,20 @@ def _batches(frames: Iterable[np.ndarray], masks: Iterable[np.ndarray] | None, s
 
 
 def obliquity_groups(geometry: WalkerGeometry, step: float) -> np.ndarray:
-    """(N,) int template group of each frame: its obliquity rounded to multiples of `step`."""
+    """(N,) int template group of each frame: its obliquity rounded to multiples of `step`.
+
+    Frames the fit may not use (`geometry.usable` false: the walker absent, hidden or cut by the
+    frame edge, where the root track is interpolated or extrapolated, e.g. far out of view) take
+    the nearest group of the usable frames: a template set costs ~40 MB, and one per view that
+    only such frames have would make memory grow with the shot (a looped clip whose walker is
+    detected once had twice the groups at 1800 frames as at 600)."""
     if step <= 0 or geometry.obliquity is None:
         return np.zeros(geometry.frame_count, dtype=np.int64)
-    return np.rint(np.asarray(geometry.obliquity) / step).astype(np.int64)
+    groups = np.rint(np.asarray(geometry.obliquity) / step).astype(np.int64)
+    usable = np.asarray(geometry.usable, dtype=bool)
+    if usable.any():
+        groups = np.clip(groups, groups[usable].min(), groups[usable].max())
+    return groups
 
 
 def group_view(view: ViewGeometry, group: int, step: float) -> ViewGeometry:
@@ -376,7 +443,7 @@ def group_view(view: ViewGeometry, group: int, step: float) -> ViewGeometry:
 def similarity_matrix(
     frames: Iterable[np.ndarray],
     geometry: WalkerGeometry,
-    templates: dict[int, Templates],
+    templates: Mapping[int, Templates],
     groups: np.ndarray,
     cfg: RecognizeConfig,
     masks: Iterable[np.ndarray] | None = None,
@@ -385,25 +452,28 @@ def similarity_matrix(
     """s(k, p) for every frame and pose (eq. 8), streamed over `frames`.
 
     Args:
-        templates: template set per obliquity group (all on one canonical raster).
+        templates: template set per obliquity group (all on one canonical raster; a dict or
+            a `TemplateSets`).
         groups: (N,) the group of each frame.
 
     Returns:
         (s (N, P) float32, shift (N, P, 2) int16, edge_count (N,) int64, masked (N,) bool:
         whether a walker mask restricted the frame's region; a mask stream that ends early
-        leaves the remaining frames to the model support region).
+        leaves the remaining frames to the model support region; packed (N, ⌈H·W/8⌉) uint8:
+        each frame's walker mask in the canonical raster, np.packbits of the (H, W) bool,
+        zeros where there is none; under a kilobyte a frame, for the shape fit).
     """
     n = geometry.frame_count
-    any_t = next(iter(templates.values()))
-    frame = any_t.frame
-    device = any_t.table.device
+    first = templates[int(groups[0])]
+    frame, device, p = first.frame, first.table.device, first.table.shape[1]
+    del first  # holding a set here would keep it alive past its eviction from `templates`
     affines = canonical_affines(geometry, frame)
     shifts = search_shifts(cfg.shift_radius_px)
-    p = any_t.table.shape[1]
     s_out = np.zeros((n, p), np.float32)
     shift_out = np.zeros((n, p, 2), np.int16)
     count_out = np.zeros(n, np.int64)
     masked_out = np.zeros(n, bool)
+    packed_out = np.zeros((n, (frame.height * frame.width + 7) // 8), np.uint8)
     use_masks = masks is not None and cfg.use_masks
     delta_phi = math.radians(cfg.delta_phi_deg)
     k = 0
@@ -421,32 +491,97 @@ def similarity_matrix(
         grey = torch.as_tensor(np.stack(greys), device=device)
         inside = torch.as_tensor(np.stack(insides), device=device)
         gk = groups[k:k + b]
-        support = torch.stack([templates[int(g)].support for g in gk])
         # Erode the valid area so the image border's edge is never a data edge.
-        region = ~dilate(~inside, 2) & support
+        region = ~dilate(~inside, 2)
         if use_masks:
             have = np.array([m is not None for m in mks])
             full = np.ones((frame.height, frame.width), bool)
             mk = torch.as_tensor(np.stack([m if m is not None else full for m in mks]), device=device)
             region = region & dilate(mk, cfg.mask_dilate_px)
             masked_out[k:k + b] = have
-        edges, phi_d = data_edges(grey, region, cfg.canny_low, cfg.canny_high, cfg.beta_px)
-        for g in np.unique(gk):
+            packed_out[k:k + b] = np.packbits(mk.cpu().numpy().reshape(b, -1) & have[:, None], axis=1)
+        # One template set at a time, groups in the order the frames show them (the order the
+        # set cache was filled in): a batch never needs more sets at once than the cache holds.
+        _, first_seen = np.unique(gk, return_index=True)
+        for g in gk[np.sort(first_seen)]:
             t = templates[int(g)]
             sel = np.flatnonzero(gk == g)
             idx = torch.as_tensor(sel, device=device)
-            reg = region[idx]
+            reg = region[idx] & t.support
+            edges, phi_d = data_edges(grey[idx], reg, cfg.canny_low, cfg.canny_high, cfg.beta_px)
             chance = chance_similarity(reg, t.gamma, delta_phi) if cfg.clutter_correction else None
-            res = similarity(edges[idx], phi_d[idx], t.table, cfg.orientation_bins, shifts, chance, cfg.coarse_poses)
+            res = similarity(edges, phi_d, t.table, cfg.orientation_bins, shifts, chance, cfg.coarse_poses)
             s_out[k + sel] = res.s.cpu().numpy()
             shift_out[k + sel] = res.shift.cpu().numpy().astype(np.int16)
             count_out[k + sel] = res.edge_count.cpu().numpy()
+            del t
         k += b
         if progress is not None:
             progress(k, n)
     if k < n:
         raise ValueError(f"the video gave {k} frames; the walker geometry has {n}")
-    return s_out, shift_out, count_out, masked_out
+    return s_out, shift_out, count_out, masked_out, packed_out
+
+
+def unpack_masks(packed: np.ndarray, frame: CanonicalFrame) -> np.ndarray:
+    """(F, H, W) bool canonical masks from `similarity_matrix`'s packed rows (F, ⌈H·W/8⌉)."""
+    hw = frame.height * frame.width
+    return np.unpackbits(packed, axis=1, count=hw).reshape(-1, frame.height, frame.width).view(bool)
+
+
+def fit_shape(
+    prior: GaitPrior,
+    body: Body,
+    frame: CanonicalFrame,
+    views: list[ViewGeometry],
+    p_fit: np.ndarray,
+    fit_weight: np.ndarray,
+    usable: np.ndarray,
+    shift: np.ndarray,
+    packed: np.ndarray,
+    masked: np.ndarray,
+    cfg: RecognizeConfig,
+    chunk: int = 256,
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The per-shot widths and per-frame torso-centre corrections (stages.recognize.shape_fit).
+
+    Args:
+        frame, views: the canonical raster and each frame's view of the model walker.
+        p_fit: (N,) fitted poses; fit_weight: (N,) their robust weights (> 0: on the line).
+        usable: (N,) frames whose mask may place the model (fully visible, with edges).
+        shift: (N, P, 2) eq. 8's best translation per pose; packed, masked: from
+            `similarity_matrix`.
+
+    Returns:
+        (width scales (12,) joint order, root shift (N, 2) float64 canonical px (dx, dy) of the
+        model (`cfg.root_correction`: zeros, the fitted frames' median, or each frame's own,
+        interpolated over frames without a usable mask),
+        median IoU of the width-fit frames before and after).
+    """
+    n, p = shift.shape[:2]
+    start = shift[np.arange(n), np.rint(np.mod(p_fit, 1.0) * p).astype(np.int64) % p].astype(np.int64)
+    sample = np.flatnonzero((fit_weight > 0) & masked)
+    if len(sample) < 3:
+        return np.ones(12), np.zeros((n, 2)), float("nan"), float("nan")
+    sample = sample[np.unique(np.linspace(0, len(sample) - 1, min(cfg.shape_frames, len(sample))).round().astype(int))]
+    theta = prior.theta(p_fit)
+    widths = fit_widths(theta[sample], body, frame, [views[i] for i in sample], unpack_masks(packed[sample], frame),
+                        start[sample],
+                        cfg.root_search_px, cfg.width_range)
+    scales = widths.part_scales
+    root_shift = np.zeros((n, 2))
+    if cfg.root_correction == "shot":
+        root_shift[:] = np.median(widths.shifts, axis=0)
+    placed = np.flatnonzero(usable & masked) if cfg.root_correction == "frame" else np.zeros(0, np.int64)
+    if len(placed):
+        for a in range(0, len(placed), chunk):  # a chunk of frames at a time: memory flat in frames
+            idx = placed[a:a + chunk]
+            model = np.stack([render_silhouettes(theta[i:i + 1], body, frame, views[i], scales)[0] for i in idx])
+            root_shift[idx], _ = best_shifts(model, unpack_masks(packed[idx], frame), start[idx], cfg.root_search_px)
+        k = np.arange(n)
+        for c in range(2):
+            root_shift[:, c] = np.interp(k, placed, root_shift[placed, c])
+    return scales, root_shift, float(np.median(widths.iou_before)), float(np.median(widths.iou))
 
 
 def recognize(
@@ -475,9 +610,10 @@ def recognize(
     device = resolve_device(cfg.device)
     groups = obliquity_groups(geometry, cfg.obliquity_step if cfg.perspective else 0.0)
     with torch_threads(cfg.threads):
-        templates = {int(g): build_templates(prior, body, group_view(geometry.view, int(g), cfg.obliquity_step), cfg, device)
-                     for g in np.unique(groups)}
-        s, shift, count, masked = similarity_matrix(frames, geometry, templates, groups, cfg, masks, progress)
+        templates = TemplateSets(
+            lambda g: build_templates(prior, body, group_view(geometry.view, g, cfg.obliquity_step), cfg, device),
+            np.unique(groups), capacity=2)
+        s, shift, count, masked, packed = similarity_matrix(frames, geometry, templates, groups, cfg, masks, progress)
     p_sim, peak = peak_poses(s)
     prominence = peak_prominence(s)
     notes: list[str] = []
@@ -511,12 +647,24 @@ def recognize(
     if used.any() and cfg.shift_radius_px > 0:
         offset = np.median(best_shift[used], axis=0)
         if np.hypot(*offset) >= cfg.shift_radius_px - 0.5:
-            px = offset / templates[int(groups[0])].frame.px_per_m * 100.0
+            px = offset / canonical_frame(body, cfg.canonical_body_px).px_per_m * 100.0
             notes.append(f"the model fits best {offset[0]:+.0f}, {offset[1]:+.0f} canonical px from the projected "
                          f"torso centre (≈ {px[0]:+.0f}, {-px[1]:+.0f} cm forward, up), at the edge of the "
                          f"translation search: the root track may be off")
+    width_scales, root_shift = np.ones(12), np.zeros((n, 2))
+    iou_before = iou_after = float("nan")
+    if cfg.shape_fit and masks is not None and cfg.use_masks:
+        # Each frame's model walker seen from its obliquity group's view, as its templates were.
+        views = [group_view(geometry.view, int(g), cfg.obliquity_step) if cfg.perspective
+                 else ViewGeometry(near_side=geometry.view.near_side) for g in groups]
+        width_scales, root_shift, iou_before, iou_after = fit_shape(
+            prior, body, canonical_frame(body, cfg.canonical_body_px), views, fit.p_fit, fit.weight, usable, shift,
+            packed, masked, cfg)
+    px_per_m = canonical_frame(body, cfg.canonical_body_px).px_per_m
+    # Rounded (1e-4 in scale, 1e-6 m): what is authored must not carry the last bits of a sum.
+    root_offset = np.round(np.stack([root_shift[:, 0], -root_shift[:, 1]], axis=1) / px_per_m, 6)
     return RecognizeResult(
-        poses=next(iter(templates.values())).walkers.poses,
+        poses=template_poses(cfg.poses),
         similarity=s,
         p_sim=p_sim,
         peak=peak,
@@ -530,18 +678,24 @@ def recognize(
         complement_anchors=anchor_frames(fit.period_frames, fit.phase, n, 0.5),
         view=geometry.view,
         notes=tuple(notes),
+        width_scales=np.round(width_scales, 4),
+        root_offset=root_offset,
+        shape_iou=(iou_before, iou_after),
     )
 
 
 __all__ = [
     "RecognizeResult",
+    "TemplateSets",
     "Templates",
     "WalkerGeometry",
     "build_templates",
     "canonical_affines",
+    "fit_shape",
     "recognize",
     "resolve_device",
     "similarity_matrix",
+    "unpack_masks",
     "walker_geometry",
     "warp_to_canonical",
 ]

@@ -51,7 +51,7 @@ occlusion contours, and are not model edges.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -59,7 +59,11 @@ import torch
 
 from schemas.body import CHAINS, JOINT_INDEX, JOINT_NAMES, Body
 from schemas.gait import GaitPrior
-from schemas.kinematics import part_lateral_offsets, planar_joint_positions, segment_angles
+from schemas.kinematics import (
+    part_lateral_offsets,
+    planar_joint_positions,
+    segment_angles,
+)
 
 CHAIN_NAMES: tuple[str, ...] = tuple(CHAINS)
 """Region labels 1..5 of a template (0 is background): head_torso, l_arm, r_arm, l_leg, r_leg."""
@@ -208,6 +212,101 @@ def part_outline(spec, arc_segments: int = 8) -> np.ndarray:
     return start[None, :] + t[:, None] * d[None, :] + r[:, None] * nrm[None, :]
 
 
+SUBPIXEL_BITS = 8
+"""Fractional bits of the polygon vertices handed to cv2.fillPoly (sub-pixel placement)."""
+
+
+def part_polygons(
+    theta: np.ndarray,
+    body: Body,
+    frame: CanonicalFrame,
+    view: ViewGeometry = ViewGeometry(),
+    supersample: int = 1,
+    width_scales: np.ndarray | None = None,
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Every part's side outline placed in the canonical raster, for cv2.fillPoly.
+
+    The torso centre sits at `frame.root_px`; the walker faces +x (canonical forward). Each
+    part's exact side outline (`part_outline`, caps as 8-segment arcs) is placed by the planar
+    forward kinematics and scaled about the camera's eye for its depth (weak perspective per
+    part).
+
+    Args:
+        theta: (P, 12) in-plane joint angles, radians.
+        supersample: the polygons' raster is `supersample`× finer than the canonical one.
+        width_scales: optional (12,) factors on each part's in-plane semi-axis (caps' lengths
+            kept), joint order.
+
+    Returns:
+        (order (12,) int: part indices far to near, the painter's order; polygons: per part in
+        joint order, (P, V, 2) int32 cv2 sub-pixel vertices with `SUBPIXEL_BITS` fractional
+        bits, pixel centres at integers).
+    """
+    theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
+    if theta.shape[1:] != (12,):
+        raise ValueError(f"theta must be (P, 12), got {theta.shape}")
+    ss = int(supersample)
+    joints = planar_joint_positions(np.zeros((theta.shape[0], 2)), theta, body, facing=1)  # (P, 12, 2)
+    angles = segment_angles(theta)  # (P, 12)
+    z = part_lateral_offsets(body) * view.near_side  # > 0: towards the camera
+    if math.isfinite(view.distance_m):
+        k = (view.distance_m - z) / view.distance_m  # plane metres per canonical metre, per part
+    else:
+        k = np.ones(12)
+    order = np.argsort(z, kind="stable")  # far to near: painter's algorithm
+    scales = np.ones(12) if width_scales is None else np.asarray(width_scales, dtype=np.float64)
+    if scales.shape != (12,):
+        raise ValueError(f"width_scales must be (12,), got {scales.shape}")
+    eye = np.array([view.forward_m, view.height_m])
+    polys = []
+    for j in range(12):
+        spec = body.part(j)
+        if scales[j] != 1.0:
+            (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
+            spec = replace(spec, start_radii=(a0 * scales[j], b0), end_radii=(a1 * scales[j], b1))
+        loc = part_outline(spec)
+        c, s = np.cos(angles[:, j]), np.sin(angles[:, j])
+        # Joint-local X maps to (cos φ, sin φ), local Y to (−sin φ, cos φ) (schemas.kinematics).
+        px = joints[:, j, None, 0] + c[:, None] * loc[None, :, 0] - s[:, None] * loc[None, :, 1]
+        py = joints[:, j, None, 1] + s[:, None] * loc[None, :, 0] + c[:, None] * loc[None, :, 1]
+        # A point of part j's depth plane appears at eye + (point − eye) / k in the root's plane.
+        u = eye[0] + (px - eye[0]) / k[j]
+        v = eye[1] + (py - eye[1]) / k[j]
+        # walkcap pixel (centre at +½) → cv2 sub-pixel grid (centres at integers) at ss×.
+        gx = (frame.root_px[0] + u * frame.px_per_m) * ss - 0.5
+        gy = (frame.root_px[1] - v * frame.px_per_m) * ss - 0.5
+        polys.append(np.rint(np.stack([gx, gy], axis=-1) * (1 << SUBPIXEL_BITS)).astype(np.int32))
+    return order, polys
+
+
+def render_silhouettes(
+    theta: np.ndarray,
+    body: Body,
+    frame: CanonicalFrame,
+    view: ViewGeometry = ViewGeometry(),
+    width_scales: np.ndarray | None = None,
+) -> np.ndarray:
+    """(P, H, W) bool walker silhouettes, the same pixels as `render_model_walkers`' silhouette.
+
+    The cheap sibling of `render_model_walkers` for silhouette comparisons: no chain labels, one
+    fillPoly per part and pose on a 2× finer grid (fillPoly also fills the sub-pixels its
+    outline crosses, which at the canonical resolution would fatten a forearm by a third), one
+    area average per pose; a pixel is the walker's where more than half its sub-pixels are
+    (3 of 4: as there, an exact half counts as background).
+    """
+    ss = 2
+    _, polys = part_polygons(theta, body, frame, view, ss, width_scales)
+    count = polys[0].shape[0]
+    fine = np.zeros((frame.height * ss, frame.width * ss), np.uint8)
+    out = np.empty((count, frame.height, frame.width), bool)
+    for i in range(count):
+        fine[:] = 0
+        for p in polys:  # one call per part: fillPoly's even-odd rule would cut overlaps out
+            cv2.fillPoly(fine, [p[i]], 255, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+        out[i] = cv2.resize(fine, (frame.width, frame.height), interpolation=cv2.INTER_AREA) > 128
+    return out
+
+
 def render_model_walkers(
     theta: np.ndarray,
     body: Body,
@@ -226,40 +325,16 @@ def render_model_walkers(
     first; chain coverage is the area fraction of each pixel.
     """
     theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
-    if theta.shape[1:] != (12,):
-        raise ValueError(f"theta must be (P, 12), got {theta.shape}")
     count = theta.shape[0]
     device = torch.device(device)
     ss = int(supersample)
-    joints = planar_joint_positions(np.zeros((count, 2)), theta, body, facing=1)  # (P, 12, 2)
-    angles = segment_angles(theta)  # (P, 12)
-    z = part_lateral_offsets(body) * view.near_side  # > 0: towards the camera
-    if math.isfinite(view.distance_m):
-        k = (view.distance_m - z) / view.distance_m  # plane metres per canonical metre, per part
-    else:
-        k = np.ones(12)
-    order = np.argsort(z, kind="stable")  # far to near: painter's algorithm
-    outlines = [part_outline(body.part(j)) for j in range(12)]
-    shift_bits = 8
+    order, polys = part_polygons(theta, body, frame, view, ss)
     hs, ws = frame.height * ss, frame.width * ss
     labels_ss = np.zeros((count, hs, ws), np.uint8)
-    eye = np.array([view.forward_m, view.height_m])
     for j in order:
-        c, s = np.cos(angles[:, j]), np.sin(angles[:, j])
-        loc = outlines[j]
-        # Joint-local X maps to (cos φ, sin φ), local Y to (−sin φ, cos φ) (schemas.kinematics).
-        px = joints[:, j, None, 0] + c[:, None] * loc[None, :, 0] - s[:, None] * loc[None, :, 1]
-        py = joints[:, j, None, 1] + s[:, None] * loc[None, :, 0] + c[:, None] * loc[None, :, 1]
-        # A point of part j's depth plane appears at eye + (point − eye) / k in the root's plane.
-        u = eye[0] + (px - eye[0]) / k[j]
-        v = eye[1] + (py - eye[1]) / k[j]
-        # walkcap pixel (centre at +½) → cv2 sub-pixel grid (centres at integers) at ss×.
-        gx = (frame.root_px[0] + u * frame.px_per_m) * ss - 0.5
-        gy = (frame.root_px[1] - v * frame.px_per_m) * ss - 0.5
-        poly = np.rint(np.stack([gx, gy], axis=-1) * (1 << shift_bits)).astype(np.int32)
         value = PART_CHAIN[j] + 1
         for i in range(count):
-            cv2.fillPoly(labels_ss[i], [poly[i]], value, lineType=cv2.LINE_8, shift=shift_bits)
+            cv2.fillPoly(labels_ss[i], [polys[j][i]], value, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
     n_chain = len(CHAIN_NAMES)
     cov_np = np.empty((count, n_chain + 1, frame.height, frame.width), np.float32)
     size = (frame.width, frame.height)
@@ -348,7 +423,9 @@ __all__ = [
     "chain_depth_rank",
     "model_edges",
     "part_lateral_offsets",
+    "part_polygons",
     "prior_model_walkers",
     "render_model_walkers",
+    "render_silhouettes",
     "template_poses",
 ]

@@ -9,29 +9,51 @@ Reads (from the layers below: preprocess over model, or a synthetic truth stage)
 Writes (into the stage's edit target, i.e. this stage's own layer):
 - WalkcapGaitAPI on /Shot/Walker: periodFrames, phase, per-frame pose p_fit(k), anchors
   (frames nearest p = 0) and complement anchors (nearest p = ½), fit:recognize;
-- /Shot/Walker/Skel/Anim: Θ_fit(k) = Θ_M(p_fit(k)) on the preprocess root track. The torso keeps
-  the preprocess translation and heading (the yaw of its rotation) and takes the prior's trunk
-  tilt; every other joint gets rest ⊗ Rz(θ_j). Translations, rotations and scales at every
-  frame (pipeline.usd.walker.author_walker_animation).
+- /Shot/Walker/Skel/Anim: Θ_fit(k) = Θ_M(p_fit(k)) on the preprocess root track, moved by the
+  shape fit's torso-centre correction (along the walker's forward axis and world up). The torso
+  keeps the track's heading (the yaw of its rotation) and takes the prior's trunk tilt; every
+  other joint gets rest ⊗ Rz(θ_j). Translations, rotations and scales at every frame
+  (pipeline.usd.walker.author_walker_animation).
+- /Shot/Walker/Geom/<part>: when the shape fit's part widths differ from the body model's,
+  each part mesh's points (bind pose, skeleton space) and extent, rebuilt from the model's part
+  spec with the in-plane semi-axis scaled (topology and `st` are the model layer's), and the
+  SkelRoot's per-frame extent over them.
 This module is the only one in the stage that imports pxr.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-from pxr import Usd
+from pxr import Gf, Usd, UsdGeom, Vt
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
 from pipeline.usd.camera import read_shot_camera
 from pipeline.usd.shot_info import author_gait, read_gait
-from pipeline.usd.walker import author_walker_animation, read_motion, root_track_world
-from schemas.body import DEFAULT_HEIGHT_M, Body
-from schemas.kinematics import root_heading, sagittal_to_local_rotations
+from pipeline.usd.walker import (
+    author_walker_animation,
+    bind_matrices,
+    read_motion,
+    root_track_world,
+)
+from schemas.body import DEFAULT_HEIGHT_M, JOINT_NAMES, Body
+from schemas.geometry import part_mesh, transform_points
+from schemas.kinematics import (
+    local_to_world_matrices,
+    root_heading,
+    sagittal_to_local_rotations,
+)
 from schemas.motion import Motion
-from stages.recognize.core import RecognizeResult, WalkerGeometry, walker_geometry
+from stages.recognize.core import (
+    WORLD_UP,
+    RecognizeResult,
+    WalkerGeometry,
+    walker_geometry,
+)
+
+_EXTENT_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -44,6 +66,8 @@ class RecognizeInputs:
         motion: the root-track animation below (joint-local, skeleton space).
         fps: the stage's frame rate.
         direction: 'left', 'right' or 'unknown' (walkcap:gait:direction).
+        to_world: (N, 4, 4) skeleton-to-world matrices.
+        forward: (N, 3) the walker's facing direction, world.
     """
 
     geometry: WalkerGeometry
@@ -51,6 +75,8 @@ class RecognizeInputs:
     motion: Motion
     fps: float
     direction: str
+    to_world: np.ndarray | None = None
+    forward: np.ndarray | None = None
 
 
 def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float]) -> RecognizeInputs:
@@ -64,7 +90,7 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float]) 
     except ValueError as exc:
         raise BadInputError(f"no walker root track to recognize from ({exc}); run preprocess first") from None
     gait = read_gait(stage, frames)
-    _, root, forward = root_track_world(stage, frames, motion)
+    to_world, root, forward = root_track_world(stage, frames, motion)
     usable = None  # every frame, when preprocess did not say (read_gait reads unauthored as False)
     walker = stage.GetPrimAtPath(prims.WALKER)
     vis_attr = walker.GetAttribute("walkcap:walker:fullyVisible") if walker else None
@@ -73,18 +99,64 @@ def read_inputs(stage: Usd.Stage, frames: range, scale_xy: tuple[float, float]) 
     geometry = walker_geometry(camera, root, forward, scale_xy, usable)
     h = gait.get("height_m") or DEFAULT_HEIGHT_M
     return RecognizeInputs(geometry, Body(float(h)), motion, float(stage.GetTimeCodesPerSecond()),
-                           gait.get("direction", "unknown"))
+                           gait.get("direction", "unknown"), to_world, forward)
 
 
-def fitted_motion(root_track: Motion, theta: np.ndarray) -> Motion:
-    """Θ_fit on the root track (skeleton space): the torso keeps the track's translation and
-    heading and takes the prior's trunk tilt θ_0; every other joint is rest ⊗ Rz(θ_j).
+def fitted_motion(root_track: Motion, theta: np.ndarray, offset: np.ndarray | None = None,
+                  to_world: np.ndarray | None = None, forward: np.ndarray | None = None) -> Motion:
+    """Θ_fit on the root track (skeleton space): the torso keeps the track's translation (moved
+    by `offset`) and heading and takes the prior's trunk tilt θ_0; every other joint is
+    rest ⊗ Rz(θ_j).
 
     The heading is re-extracted as a pure yaw, so a root track that already carries a tilt (a
     truth stage, a rerun over an earlier recognize layer) is not tilted twice.
+
+    Args:
+        offset: optional (N, 2) torso-centre correction (forward, up), metres, along the
+            walker's `forward` (N, 3) world axis and world up; `to_world` (N, 4, 4) takes it
+            to skeleton space.
     """
     rot = sagittal_to_local_rotations(theta, root_heading(root_track.rotations[:, 0]))
-    return Motion(root_track.fps, rot, root_track.translations.copy())
+    tr = root_track.translations.copy()
+    if offset is not None and np.any(offset != 0.0):
+        fwd = forward - (forward @ WORLD_UP)[:, None] * WORLD_UP
+        fwd /= np.maximum(np.linalg.norm(fwd, axis=1, keepdims=True), 1e-12)
+        delta_world = offset[:, :1] * fwd + offset[:, 1:] * WORLD_UP
+        tr[:, 0] += np.einsum("tab,tb->ta", np.linalg.inv(to_world[:, :3, :3]), delta_world)
+    return Motion(root_track.fps, rot, tr)
+
+
+def author_part_widths(stage: Usd.Stage, body: Body, motion: Motion, scales: np.ndarray, start_frame: int = 0) -> None:
+    """Override the part meshes' points and extents, and the SkelRoot's extent, at width `scales`.
+
+    `scales` (12,) multiplies each part's in-plane semi-axis `a` (start and end; `b` and the
+    caps kept). The points are the bind-pose points in skeleton space, as the model layer
+    authors them; their topology and `st` stay the model layer's.
+    """
+    meshes = []
+    for j in range(len(JOINT_NAMES)):
+        spec = body.part(j)
+        (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
+        meshes.append(part_mesh(replace(spec, start_radii=(a0 * scales[j], b0), end_radii=(a1 * scales[j], b1))))
+    bind = bind_matrices(body)
+    for j, (name, mesh) in enumerate(zip(JOINT_NAMES, meshes)):
+        pts = transform_points(bind[j], mesh.points).astype(np.float32)
+        um = UsdGeom.Mesh(stage.OverridePrim(prims.part_mesh_path(name)))
+        um.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts))
+        um.CreateExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))]))
+    extent = UsdGeom.Boundable(stage.OverridePrim(prims.WALKER)).CreateExtentAttr()
+    for a in range(0, motion.frame_count, _EXTENT_CHUNK):  # a chunk at a time: memory flat in frames
+        b = min(a + _EXTENT_CHUNK, motion.frame_count)
+        world = local_to_world_matrices(motion.rotations[a:b], motion.translations[a:b])
+        lo = np.full((b - a, 3), np.inf)
+        hi = np.full((b - a, 3), -np.inf)
+        for j, mesh in enumerate(meshes):
+            p = np.einsum("tab,nb->tna", world[:, j, :3, :3], mesh.points) + world[:, j, None, :3, 3]
+            lo = np.minimum(lo, p.min(axis=1))
+            hi = np.maximum(hi, p.max(axis=1))
+        for k in range(a, b):
+            extent.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo[k - a])), Gf.Vec3f(*map(float, hi[k - a]))]),
+                       Usd.TimeCode(start_frame + k))
 
 
 def author_recognize_layer(
@@ -102,7 +174,10 @@ def author_recognize_layer(
         complement_anchors=[start_frame + a for a in result.complement_anchors],
         fit={"recognize": recognize_quality(result)},
     )
-    author_walker_animation(stage, fitted_motion(inputs.motion, result.theta_fit), inputs.body, start_frame)
+    motion = fitted_motion(inputs.motion, result.theta_fit, result.root_offset, inputs.to_world, inputs.forward)
+    author_walker_animation(stage, motion, inputs.body, start_frame)
+    if np.any(result.width_scales != 1.0):
+        author_part_widths(stage, inputs.body, motion, result.width_scales, start_frame)
 
 
 def recognize_quality(result: RecognizeResult) -> float:
@@ -112,4 +187,4 @@ def recognize_quality(result: RecognizeResult) -> float:
     return float(np.clip(fit.inlier_fraction * (0.5 + 0.5 * fit.lr_confidence), 0.0, 1.0))
 
 
-__all__ = ["RecognizeInputs", "author_recognize_layer", "fitted_motion", "read_inputs", "recognize_quality", "root_heading"]
+__all__ = ["RecognizeInputs", "author_part_widths", "author_recognize_layer", "fitted_motion", "read_inputs", "recognize_quality", "root_heading"]
