@@ -17,7 +17,9 @@ from schemas.body import Body
 from schemas.gait import load_gait_prior
 from stages.recognize.config import RecognizeConfig
 from stages.recognize.core import (
+    TemplateSets,
     WalkerGeometry,
+    obliquity_groups,
     recognize,
     walker_geometry,
     warp_to_canonical,
@@ -182,3 +184,35 @@ def test_every_config_field_is_documented_and_checked():
                 {"fit_tolerance": 0.3}, {"obliquity_step": -0.1}):
         with pytest.raises(ValueError):
             RecognizeConfig(**bad)
+
+
+def test_template_sets_are_built_on_demand_and_kept_two_at_a_time():
+    built = []
+
+    def build(g):
+        built.append(g)
+        return f"set {g}"
+
+    sets = TemplateSets(build, [3, -1, 0, 3], capacity=2)
+    assert list(sets) == [-1, 0, 3] and len(sets) == 3 and built == []
+    assert sets[0] == "set 0" and sets[0] == "set 0" and built == [0]
+    sets[3]
+    sets[0]  # the most recent two stay: 3 and 0
+    sets[-1]  # evicts 3, the least recently used
+    assert built == [0, 3, -1]
+    sets[0]
+    sets[3]  # rebuilt
+    assert built == [0, 3, -1, 3] and sets.builds == 4
+    with pytest.raises(KeyError):
+        sets[7]
+
+
+def test_unusable_frames_take_the_usable_frames_groups():
+    n = 6
+    obliquity = np.array([-0.9, -0.3, 0.0, 0.16, 0.31, 1.2])
+    usable = np.array([False, True, True, True, False, False])
+    g = WalkerGeometry(np.zeros((n, 2)), np.tile(np.eye(2), (n, 1, 1)), usable, ViewGeometry(), obliquity)
+    assert obliquity_groups(g, 0.15).tolist() == [-2, -2, 0, 1, 1, 1]
+    everywhere = WalkerGeometry(g.root_px, g.axes, np.zeros(n, bool), ViewGeometry(), obliquity)
+    assert obliquity_groups(everywhere, 0.15).tolist() == [-6, -2, 0, 1, 2, 8]
+    assert obliquity_groups(g, 0.0).tolist() == [0] * n
