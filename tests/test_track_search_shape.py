@@ -213,10 +213,13 @@ def test_track_layer_authors_the_measured_part_widths(tmp_path):
     """Over the model layer, the track layer's part meshes are the model's with the in-plane
     semi-axis scaled (topology untouched), and the SkelRoot extent covers them."""
     from pipeline.usd.stage import set_layer_metadata
-    from pipeline.usd.walker import author_walker_animation, author_walker_model
+    from pipeline.usd.walker import (
+        author_part_widths,
+        author_walker_animation,
+        author_walker_model,
+    )
     from schemas.kinematics import rest_pose
     from schemas.motion import Motion
-    from stages.track.usd import author_part_widths
 
     stage = Usd.Stage.CreateInMemory()
     model_layer = Sdf.Layer.CreateAnonymous("model.usda")

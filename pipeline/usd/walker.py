@@ -17,12 +17,14 @@ write into whatever the stage's edit target is.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from pipeline.usd import prims
 from pipeline.usd.materials import author_texture_material, bind_material
-from schemas.body import JOINT_NAMES, JOINT_PATHS, Body
+from schemas.body import JOINT_NAMES, JOINT_PATHS, Body, PartSpec
 from schemas.geometry import PartMesh, part_mesh, transform_points
 from schemas.kinematics import local_to_world_matrices, quat_to_matrix, rest_pose
 from schemas.motion import Motion
@@ -97,11 +99,24 @@ def author_part_materials(stage: Usd.Stage, textures: dict[str, str], colour_spa
         bind_material(stage.OverridePrim(prims.part_mesh_path(name)), mat)
 
 
-def walker_points_world(body: Body, motion: Motion) -> np.ndarray:
-    """(T, P, 3) world positions of every part's mesh points (all parts concatenated)."""
+def scaled_part_spec(spec: PartSpec, scale: float) -> PartSpec:
+    """`spec` with its in-plane semi-axis `a` (start and end) times `scale`; `b` and caps kept."""
+    (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
+    return replace(spec, start_radii=(a0 * scale, b0), end_radii=(a1 * scale, b1))
+
+
+def scaled_part_meshes(body: Body, scales: np.ndarray) -> list[PartMesh]:
+    """Every part's mesh (joint-local, joint order) at the width scales (12,) (recognize and
+    track measure the walker's own widths and author their parts widened)."""
+    return [part_mesh(scaled_part_spec(body.part(j), float(scales[j]))) for j in range(len(JOINT_NAMES))]
+
+
+def walker_points_world(body: Body, motion: Motion, meshes: list[PartMesh] | None = None) -> np.ndarray:
+    """(T, P, 3) world positions of every part's mesh points (all parts concatenated); `meshes`
+    default to the body model's own (`part_meshes(body)`)."""
     world = local_to_world_matrices(motion.rotations, motion.translations)  # (T, 12, 4, 4)
     out = []
-    for j, mesh in enumerate(part_meshes(body)):
+    for j, mesh in enumerate(meshes if meshes is not None else part_meshes(body)):
         out.append(np.einsum("tab,nb->tna", world[:, j, :3, :3], mesh.points) + world[:, j, None, :3, 3])
     return np.concatenate(out, axis=1)
 
@@ -126,17 +141,40 @@ def author_walker_animation(stage: Usd.Stage, motion: Motion, body: Body, start_
         sc_attr.Set(ones, t)
     skel_prim = stage.OverridePrim(prims.SKELETON)
     UsdSkel.BindingAPI.Apply(skel_prim).CreateAnimationSourceRel().SetTargets([Sdf.Path(prims.ANIMATION)])
+    _author_walker_extent(stage, body, motion, part_meshes(body), start_frame)
+    return anim
+
+
+def _author_walker_extent(stage: Usd.Stage, body: Body, motion: Motion, meshes: list[PartMesh],
+                          start_frame: int) -> None:
+    """The SkelRoot's time-sampled extent: the box of every part's vertices at every frame."""
     extent = UsdGeom.Boundable(stage.OverridePrim(prims.WALKER)).CreateExtentAttr()
     # Every part's vertices at every frame would be ~130 kB a frame: take them a chunk of frames
     # at a time, so authoring memory does not grow with the shot's length.
     for a in range(0, motion.frame_count, _EXTENT_CHUNK):
         b = min(a + _EXTENT_CHUNK, motion.frame_count)
-        pts = walker_points_world(body, Motion(motion.fps, motion.rotations[a:b], motion.translations[a:b]))
+        pts = walker_points_world(body, Motion(motion.fps, motion.rotations[a:b], motion.translations[a:b]), meshes)
         lo, hi = pts.min(axis=1), pts.max(axis=1)
         for k in range(a, b):
             extent.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo[k - a])), Gf.Vec3f(*map(float, hi[k - a]))]),
                        Usd.TimeCode(start_frame + k))
-    return anim
+
+
+def author_part_widths(stage: Usd.Stage, body: Body, motion: Motion, scales: np.ndarray, start_frame: int = 0) -> None:
+    """Override the part meshes' points and extents, and the SkelRoot's extent, at width `scales`.
+
+    `scales` (12,) multiplies each part's in-plane semi-axis `a` (`scaled_part_spec`). The
+    points are the bind-pose points in skeleton space, as the model layer authors them; their
+    topology and `st` stay the model layer's.
+    """
+    meshes = scaled_part_meshes(body, scales)
+    bind = bind_matrices(body)
+    for j, (name, mesh) in enumerate(zip(JOINT_NAMES, meshes)):
+        pts = transform_points(bind[j], mesh.points).astype(np.float32)
+        um = UsdGeom.Mesh(stage.OverridePrim(prims.part_mesh_path(name)))
+        um.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts))
+        um.CreateExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))]))
+    _author_walker_extent(stage, body, motion, meshes, start_frame)
 
 
 def read_motion(stage: Usd.Stage, frames: range, fps: float | None = None) -> Motion:

@@ -23,25 +23,23 @@ This module is the only one in the stage that imports pxr.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom, Vt
+from pxr import Usd
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
 from pipeline.usd.camera import read_shot_camera
 from pipeline.usd.shot_info import author_gait, read_gait
 from pipeline.usd.walker import (
+    author_part_widths,
     author_walker_animation,
-    bind_matrices,
     read_motion,
     root_track_world,
 )
-from schemas.body import DEFAULT_HEIGHT_M, JOINT_NAMES, Body
-from schemas.geometry import part_mesh, transform_points
+from schemas.body import DEFAULT_HEIGHT_M, Body
 from schemas.kinematics import (
-    local_to_world_matrices,
     root_heading,
     sagittal_to_local_rotations,
 )
@@ -52,8 +50,6 @@ from stages.recognize.core import (
     WalkerGeometry,
     walker_geometry,
 )
-
-_EXTENT_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -126,39 +122,6 @@ def fitted_motion(root_track: Motion, theta: np.ndarray, offset: np.ndarray | No
     return Motion(root_track.fps, rot, tr)
 
 
-def author_part_widths(stage: Usd.Stage, body: Body, motion: Motion, scales: np.ndarray, start_frame: int = 0) -> None:
-    """Override the part meshes' points and extents, and the SkelRoot's extent, at width `scales`.
-
-    `scales` (12,) multiplies each part's in-plane semi-axis `a` (start and end; `b` and the
-    caps kept). The points are the bind-pose points in skeleton space, as the model layer
-    authors them; their topology and `st` stay the model layer's.
-    """
-    meshes = []
-    for j in range(len(JOINT_NAMES)):
-        spec = body.part(j)
-        (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
-        meshes.append(part_mesh(replace(spec, start_radii=(a0 * scales[j], b0), end_radii=(a1 * scales[j], b1))))
-    bind = bind_matrices(body)
-    for j, (name, mesh) in enumerate(zip(JOINT_NAMES, meshes)):
-        pts = transform_points(bind[j], mesh.points).astype(np.float32)
-        um = UsdGeom.Mesh(stage.OverridePrim(prims.part_mesh_path(name)))
-        um.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts))
-        um.CreateExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))]))
-    extent = UsdGeom.Boundable(stage.OverridePrim(prims.WALKER)).CreateExtentAttr()
-    for a in range(0, motion.frame_count, _EXTENT_CHUNK):  # a chunk at a time: memory flat in frames
-        b = min(a + _EXTENT_CHUNK, motion.frame_count)
-        world = local_to_world_matrices(motion.rotations[a:b], motion.translations[a:b])
-        lo = np.full((b - a, 3), np.inf)
-        hi = np.full((b - a, 3), -np.inf)
-        for j, mesh in enumerate(meshes):
-            p = np.einsum("tab,nb->tna", world[:, j, :3, :3], mesh.points) + world[:, j, None, :3, 3]
-            lo = np.minimum(lo, p.min(axis=1))
-            hi = np.maximum(hi, p.max(axis=1))
-        for k in range(a, b):
-            extent.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo[k - a])), Gf.Vec3f(*map(float, hi[k - a]))]),
-                       Usd.TimeCode(start_frame + k))
-
-
 def author_recognize_layer(
     stage: Usd.Stage, inputs: RecognizeInputs, result: RecognizeResult, start_frame: int = 0
 ) -> None:
@@ -187,4 +150,4 @@ def recognize_quality(result: RecognizeResult) -> float:
     return float(np.clip(fit.inlier_fraction * (0.5 + 0.5 * fit.lr_confidence), 0.0, 1.0))
 
 
-__all__ = ["RecognizeInputs", "author_part_widths", "author_recognize_layer", "fitted_motion", "read_inputs", "recognize_quality", "root_heading"]
+__all__ = ["RecognizeInputs", "author_recognize_layer", "fitted_motion", "read_inputs", "recognize_quality", "root_heading"]

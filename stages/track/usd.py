@@ -26,26 +26,24 @@ This module is the only one in the stage that imports pxr.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Sdf, Usd
 
 from pipeline.errors import BadInputError
 from pipeline.usd import prims
 from pipeline.usd.camera import read_shot_camera
 from pipeline.usd.shot_info import author_gait, read_gait
 from pipeline.usd.walker import (
+    author_part_widths,
     author_walker_animation,
-    bind_matrices,
     read_motion,
     root_track_world,
 )
-from schemas.body import DEFAULT_HEIGHT_M, JOINT_NAMES, REST_Z_ANGLES, Body, PartSpec
+from schemas.body import DEFAULT_HEIGHT_M, REST_Z_ANGLES, Body
 from schemas.gait import load_gait_prior
-from schemas.geometry import PartMesh, part_mesh, transform_points
 from schemas.kinematics import (
-    local_to_world_matrices,
     quat_about_y,
     quat_multiply,
     quat_to_matrix,
@@ -61,7 +59,6 @@ WORLD_UP = np.array([0.0, 1.0, 0.0])
 POSE_TOLERANCE_RAD = 1e-3
 """Θ_fit must equal Θ_M(p(k)) within this (float32 quaternions round-trip to ~1e-6) for the
 layer below to count as recognize's, and the local phase search to run."""
-_EXTENT_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -137,44 +134,6 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def scaled_part_spec(spec: PartSpec, scale: float) -> PartSpec:
-    """`spec` with its in-plane semi-axis `a` (start and end) times `scale`; `b` and caps kept."""
-    (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
-    return replace(spec, start_radii=(a0 * scale, b0), end_radii=(a1 * scale, b1))
-
-
-def scaled_part_meshes(body: Body, scales: np.ndarray) -> list[PartMesh]:
-    """Every part's mesh (joint-local, joint order) at the width scales (12,)."""
-    return [part_mesh(scaled_part_spec(body.part(j), float(scales[j]))) for j in range(len(JOINT_NAMES))]
-
-
-def author_part_widths(stage: Usd.Stage, body: Body, motion: Motion, scales: np.ndarray, start_frame: int = 0) -> None:
-    """Override the part meshes' points and extents, and the SkelRoot's extent, at width `scales`.
-
-    The points are the bind-pose points in skeleton space, as the model layer authors them.
-    """
-    meshes = scaled_part_meshes(body, scales)
-    bind = bind_matrices(body)
-    for j, (name, mesh) in enumerate(zip(JOINT_NAMES, meshes)):
-        pts = transform_points(bind[j], mesh.points).astype(np.float32)
-        um = UsdGeom.Mesh(stage.OverridePrim(prims.part_mesh_path(name)))
-        um.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts))
-        um.CreateExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))]))
-    extent = UsdGeom.Boundable(stage.OverridePrim(prims.WALKER)).CreateExtentAttr()
-    for a in range(0, motion.frame_count, _EXTENT_CHUNK):  # a chunk at a time: memory flat in frames
-        b = min(a + _EXTENT_CHUNK, motion.frame_count)
-        world = local_to_world_matrices(motion.rotations[a:b], motion.translations[a:b])
-        lo = np.full((b - a, 3), np.inf)
-        hi = np.full((b - a, 3), -np.inf)
-        for j, mesh in enumerate(meshes):
-            p = np.einsum("tab,nb->tna", world[:, j, :3, :3], mesh.points) + world[:, j, None, :3, 3]
-            lo = np.minimum(lo, p.min(axis=1))
-            hi = np.maximum(hi, p.max(axis=1))
-        for k in range(a, b):
-            extent.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo[k - a])), Gf.Vec3f(*map(float, hi[k - a]))]),
-                       Usd.TimeCode(start_frame + k))
-
-
 def tracked_motion(inputs: TrackStageInputs, result: TrackResult) -> Motion:
     """Θ_D on the root track moved by the torso-centre correction (skeleton space)."""
     # Rounded (1e-6 rad, 1e-6 m: far below any accuracy figure): the solve's last bits vary from
@@ -219,5 +178,5 @@ def author_track_layer(stage: Usd.Stage, inputs: TrackStageInputs, result: Track
             attr.Set(round(float(values[k]), 6), Usd.TimeCode(start_frame + int(k)))
 
 
-__all__ = ["TrackStageInputs", "author_part_widths", "author_track_layer", "planar_angles", "read_inputs", "root_heading",
-           "scaled_part_meshes", "scaled_part_spec", "track_quality", "tracked_motion"]
+__all__ = ["TrackStageInputs", "author_track_layer", "planar_angles", "read_inputs", "root_heading", "track_quality",
+           "tracked_motion"]
