@@ -28,6 +28,7 @@ import os
 import platform
 import shutil
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -94,6 +95,11 @@ class StageSpec:
     version: int
     run: Callable[[StageContext], StageOutcome]
     config_key: str | None = None
+    warm_up: Callable[[], None] | None = None
+    """Imports the stage's heavy libraries (torch, matplotlib…); idempotent, no other effect.
+    When a capture runs its first stage, the runner calls the later stages' warm-ups in a
+    background thread, so those imports overlap the earlier stages' work instead of adding to
+    the later stage's time. A warm-up that fails is ignored: the stage's own import reports it."""
 
 
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
@@ -331,6 +337,26 @@ def _commit(staging: Path, run_dir: Path) -> None:
     shutil.rmtree(staging, ignore_errors=True)
 
 
+def _start_warm_ups(specs: Sequence[StageSpec]) -> threading.Thread:
+    """Run the `warm_up` of each of `specs` that has one, in order, in a started thread.
+
+    Started only once the frames are decoded: the decoder is a child process spawned with a
+    preexec_fn, which must not fork while another thread may hold the import lock.
+    """
+    hooks = [spec.warm_up for spec in specs if spec.warm_up is not None]
+
+    def warm() -> None:
+        for hook in hooks:
+            try:
+                hook()
+            except Exception:  # noqa: BLE001, S110 - the stage's own import reports it, in context
+                pass
+
+    thread = threading.Thread(target=warm, name="walkcap-stage-warm-up")
+    thread.start()
+    return thread
+
+
 def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log) -> dict:
     from pipeline.usd import prims
     from pipeline.usd.stage import save_layer
@@ -370,7 +396,9 @@ def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_ena
     def progress_factory(label: str) -> FrameProgress:
         return FrameProgress(label, enabled=progress_enabled)
 
-    for spec in [model, *stages]:
+    order = [model, *stages]
+    warming: threading.Thread | None = None
+    for i, spec in enumerate(order):
         section = getattr(cfg, spec.config_key) if spec.config_key else None
         input_digest = hashlib.sha256(json.dumps(
             [spec.name, spec.version, upstream_digest, config_digest(section) if section is not None else None]
@@ -383,6 +411,8 @@ def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_ena
             record["stages"][spec.name] = entry
             log(f"{spec.name}: unchanged, skipped (--resume)")
         else:
+            if warming is None:
+                warming = _start_warm_ups(order[i + 1:])
             stage, layer = _stage_over(run_dir, list(reversed(written)), spec.name, fps, n)
             ctx = StageContext(spec.name, source, run_dir, stage, layer, section, cfg, progress_factory, video_sha)
             t0 = time.monotonic()
@@ -412,6 +442,8 @@ def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_ena
             log(f"{spec.name}: {n} frames in {seconds:.1f} s ({n / max(seconds, 1e-9):.1f} fps)")
         written.append(spec.name)
         upstream_digest = hashlib.sha256((upstream_digest + entry["outputs"][layer_rel]).encode()).hexdigest()
+    if warming is not None:
+        warming.join()  # long done by now: the imports take seconds, the stages longer
     # The root is rewritten only when every stage has run: a capture that fails half-way leaves
     # the previous run's root (and so its composition) as it was.
     _write_root(run_dir, list(reversed(written)), fps, n)

@@ -141,3 +141,26 @@ def test_a_failed_capture_leaves_nothing_new(tmp_path, video):
         capture(video, done, DummyCapture(), [FAILING], MODEL_SPEC)
     after = {p: p.read_bytes() for p in done.rglob("*") if p.is_file()}
     assert after == before  # the earlier run is intact: root, layers, run.json, textures
+
+
+def test_later_stages_warm_up_in_a_thread_once_a_stage_runs(tmp_path, video):
+    import threading
+
+    seen: list[tuple[str, bool]] = []
+
+    def warm(name):
+        def hook():
+            seen.append((name, threading.current_thread() is not threading.main_thread()))
+            if name == "bad":
+                raise ImportError("no such library")  # ignored: the stage reports it itself
+        return hook
+
+    later = replace(SPEC, name="track", warm_up=warm("later"))
+    bad = replace(SPEC, name="recognize", warm_up=warm("bad"))
+    out = tmp_path / "run"
+    capture(video, out, DummyCapture(), [SPEC, bad, later], MODEL_SPEC)
+    # The model runs first: every stage after it warms up, in order, off the main thread.
+    assert seen == [("bad", True), ("later", True)]
+    seen.clear()
+    capture(video, out, DummyCapture(), [SPEC, bad, later], MODEL_SPEC, resume=True)
+    assert seen == []  # nothing ran, so nothing warmed up

@@ -92,6 +92,16 @@ def run(ctx: StageContext) -> StageOutcome:
                         per_frame=per_frame, warnings=tuple(warnings))
 
 
-SPEC = StageSpec("recognize", STAGE_VERSION, run, "recognize")
+def warm_up() -> None:
+    """Import torch and kornia (the similarity core) and matplotlib (the plot): ~2.5 s on this
+    stage's clock otherwise (pipeline.runner.StageSpec.warm_up)."""
+    import importlib
+
+    for name in ("stages.recognize.core", "stages.recognize.plot", "matplotlib.figure",
+                 "matplotlib.backends.backend_agg"):
+        importlib.import_module(name)
+
+
+SPEC = StageSpec("recognize", STAGE_VERSION, run, "recognize", warm_up)
 
 __all__ = ["SPEC", "STAGE_VERSION", "run"]
