@@ -20,7 +20,7 @@ from pathlib import Path
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 from pipeline.usd.prims import MOVER_MASKS, WALKER_MASKS
 
-STAGE_VERSION = 3
+STAGE_VERSION = 4
 BACKGROUND_FILE = "textures/background.png"
 MOVERS_FILE = MOVER_MASKS
 WALKER_FILE = WALKER_MASKS

@@ -113,12 +113,14 @@ class WalkerSelectConfig:
     stitch_heights: float = 0.5
     """Largest gap (heights) between the walker's extrapolated line and another track's
     positions for that track to be joined to the walker (a walker split by an occlusion)."""
-    solid_close_frac: float = 0.018
+    solid_close_frac: float = 0.013
     """Radius of the closing that joins the walker's own mask into one silhouette, as a fraction
-    of its height (`silhouette.solid_silhouette`): 3 px for a walker 157 px tall. On the real
-    Sports2D clip the full capture's silhouette IoU (bench/silhouette_iou.py) went 0.712 →
-    0.749 with it: her grey shirt in front of the grey wall had broken the mask into pieces.
-    0 turns it off."""
+    of its height (`silhouette.solid_silhouette`): 2 px for a walker 157 px tall. Her grey shirt
+    in front of the grey wall breaks the real Sports2D mask into pieces with cracks; a closing
+    cannot tell a crack from a true concavity (armpit, crotch), so the radius is a trade:
+    measured after the whole capture (`bench/silhouette_iou.py`, tests/test_resynthesis.py),
+    real silhouette IoU / synthetic walker-box PSNR are 0.722 / 28.38 dB at 0 (no closing),
+    0.766 / 28.03 dB at 0.013 and 0.777 / 27.68 dB at 0.018. 0 turns it off."""
     solid_hole_frac: float = 0.05
     """Holes in the walker's silhouette smaller than this fraction of its area are filled
     (camouflage); larger ones (between the legs, between an arm and the torso) stay open."""
