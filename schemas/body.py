@@ -48,7 +48,7 @@ direction, local X; `b` lateral, local Z).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -220,6 +220,14 @@ class Body:
     def hip_height_m(self) -> float:
         """Height of the hip joint centres above the ground in the rest pose, metres."""
         return 0.530 * self.height_m
+
+
+def scaled_part_spec(spec: PartSpec, scale: float) -> PartSpec:
+    """`spec` with its in-plane (sagittal) semi-axis `a` times `scale` at both ends; the lateral
+    `b` and the caps' lengths kept. The stages measure a walker's own part widths in the side
+    view, which sees `a` only."""
+    (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
+    return replace(spec, start_radii=(a0 * scale, b0), end_radii=(a1 * scale, b1))
 
 
 def part_names() -> tuple[str, ...]:

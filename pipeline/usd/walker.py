@@ -17,14 +17,12 @@ write into whatever the stage's edit target is.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from pipeline.usd import prims
 from pipeline.usd.materials import author_texture_material, bind_material
-from schemas.body import JOINT_NAMES, JOINT_PATHS, Body, PartSpec
+from schemas.body import JOINT_NAMES, JOINT_PATHS, Body, scaled_part_spec
 from schemas.geometry import PartMesh, part_mesh, transform_points
 from schemas.kinematics import local_to_world_matrices, quat_to_matrix, rest_pose
 from schemas.motion import Motion
@@ -97,12 +95,6 @@ def author_part_materials(stage: Usd.Stage, textures: dict[str, str], colour_spa
     for name, asset in textures.items():
         mat = author_texture_material(stage, prims.part_material_path(name), asset, colour_space)
         bind_material(stage.OverridePrim(prims.part_mesh_path(name)), mat)
-
-
-def scaled_part_spec(spec: PartSpec, scale: float) -> PartSpec:
-    """`spec` with its in-plane semi-axis `a` (start and end) times `scale`; `b` and caps kept."""
-    (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
-    return replace(spec, start_radii=(a0 * scale, b0), end_radii=(a1 * scale, b1))
 
 
 def scaled_part_meshes(body: Body, scales: np.ndarray) -> list[PartMesh]:

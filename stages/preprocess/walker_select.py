@@ -691,21 +691,9 @@ def mark_partial_views(track: WalkerTrack, fps: float, tolerance: float = 0.15, 
     moving camera) no longer marked fully visible. The height is compared with the median over
     the present frames within ±`window_s` (a walker approaching the camera grows slowly);
     shorter by more than `tolerance` is a partial view."""
-    import dataclasses
-
     heights = track.bbox[:, 3] - track.bbox[:, 1]
-    present = np.flatnonzero(track.present & np.isfinite(heights))
-    visible = track.fully_visible.copy()
-    half = max(1, int(round(window_s * fps)))
-    for k in np.flatnonzero(visible):
-        near = present[np.abs(present - k) <= half]
-        if heights[k] < (1.0 - tolerance) * np.median(heights[near]):
-            visible[k] = False
-    hidden = int(track.fully_visible.sum() - visible.sum())
-    if not hidden:
-        return track
-    notes = (*track.notes, f"{hidden} frame(s) show the walker partly hidden (box much shorter than around them)")
-    return dataclasses.replace(track, fully_visible=visible, notes=notes)
+    heights = np.where(np.isfinite(heights), heights, 0.0)
+    return _unmark_dips(track, heights, fps, tolerance, window_s, "box much shorter than around them")
 
 
 def mark_shrunken_views(track: WalkerTrack, areas: np.ndarray, fps: float, tolerance: float = 0.35,
@@ -722,20 +710,28 @@ def mark_shrunken_views(track: WalkerTrack, areas: np.ndarray, fps: float, toler
         areas: (T,) pixels of the walker's own mask per frame (0 where absent).
         fps: frame rate.
     """
+    return _unmark_dips(track, np.asarray(areas, dtype=np.float64), fps, tolerance, window_s,
+                        "mask much smaller than around them")
+
+
+def _unmark_dips(track: WalkerTrack, size: np.ndarray, fps: float, tolerance: float, window_s: float,
+                 what: str) -> WalkerTrack:
+    """`track` with the fully visible frames whose `size` (T,) (> 0 where measured) is below
+    1 − `tolerance` of its median over the measured present frames within ±`window_s` marked
+    partial views, and a note saying how many (`what` says why)."""
     import dataclasses
 
-    areas = np.asarray(areas, dtype=np.float64)
-    present = np.flatnonzero(track.present & (areas > 0))
+    present = np.flatnonzero(track.present & (size > 0))
     visible = track.fully_visible.copy()
-    half = max(1, int(round(window_s * fps)))
+    half = max(1, round(window_s * fps))
     for k in np.flatnonzero(visible):
         near = present[np.abs(present - k) <= half]
-        if near.size and areas[k] < (1.0 - tolerance) * np.median(areas[near]):
+        if near.size and size[k] < (1.0 - tolerance) * np.median(size[near]):
             visible[k] = False
     hidden = int(track.fully_visible.sum() - visible.sum())
     if not hidden:
         return track
-    notes = (*track.notes, f"{hidden} frame(s) show the walker partly hidden (mask much smaller than around them)")
+    notes = (*track.notes, f"{hidden} frame(s) show the walker partly hidden ({what})")
     return dataclasses.replace(track, fully_visible=visible, notes=notes)
 
 

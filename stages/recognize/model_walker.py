@@ -51,13 +51,13 @@ occlusion contours, and are not model edges.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import torch
 
-from schemas.body import CHAINS, JOINT_INDEX, JOINT_NAMES, Body
+from schemas.body import CHAINS, JOINT_INDEX, JOINT_NAMES, Body, scaled_part_spec
 from schemas.gait import GaitPrior
 from schemas.kinematics import (
     part_lateral_offsets,
@@ -262,8 +262,7 @@ def part_polygons(
     for j in range(12):
         spec = body.part(j)
         if scales[j] != 1.0:
-            (a0, b0), (a1, b1) = spec.start_radii, spec.end_radii
-            spec = replace(spec, start_radii=(a0 * scales[j], b0), end_radii=(a1 * scales[j], b1))
+            spec = scaled_part_spec(spec, float(scales[j]))
         loc = part_outline(spec)
         c, s = np.cos(angles[:, j]), np.sin(angles[:, j])
         # Joint-local X maps to (cos φ, sin φ), local Y to (−sin φ, cos φ) (schemas.kinematics).
