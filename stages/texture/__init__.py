@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
-STAGE_VERSION = 2
+STAGE_VERSION = 3
 
 
 def run(ctx: StageContext) -> StageOutcome:

@@ -17,12 +17,12 @@ class TextureConfig:
     1.7 m walker is ~250 px tall, and a torso's visible half-circumference is ~70 px, so 128
     texels around the whole section already sample it finer than the video does."""
 
-    max_view_angle_deg: float = 85.0
+    max_view_angle_deg: float = 75.0
     """A texel contributes from a frame only if its surface normal is within this angle of the
-    direction to the camera: grazing views smear one pixel over many texels. The flanks of the
-    thin parts are seen mostly at grazing angles, though: on the real Sports2D clip 85° gave
-    0.06 dB more walker-box PSNR than 75° (60°: 0.10 dB less, 89°: the same as 85°), and on
-    the synthetic panzoom capture 0.07 dB more (both measured as tests/test_resynthesis.py does)."""
+    direction to the camera: grazing views smear one pixel over many texels, and mix a thin
+    part's flank with its neighbours'. 85° measured 0.06 dB more walker-box PSNR on the real
+    clip, but on exactly painted parts (tests/test_texture_core.py) the forearms' texels went
+    wrong: re-rendering the shot's own views does not see that, a remix would."""
 
     view_weight_power: float = 0.0
     """A sample's weight is cos(view angle) to this power (> 0: frontal views count most). 0,
@@ -36,12 +36,12 @@ class TextureConfig:
     least occluded); here every frame counts and the occlusion test decides, so the default
     is 1 (2 made no measurable difference)."""
 
-    occlusion_tolerance_m: float = 0.02
+    occlusion_tolerance_m: float = 0.005
     """A texel is hidden when another part's surface lies in front of it on the same pixel by
-    more than this (metres). Where two parts meet (hip, shoulder) their surfaces cross and
-    either may show; the tracked pose is also a few centimetres off in depth. On the real clip
-    0.005, 0.01, 0.02 and 0.04 m gave walker-box PSNR 23.94, 23.97, 23.98 and 23.99 dB: 2 cm is
-    about an arm's radius, past which a texel behind a limb would take the limb's colour."""
+    more than this (metres). Small: where two parts meet (hip, shoulder) their surfaces cross,
+    and either may show. Larger tolerances (2 cm) let a limb lying against the torso paint its
+    colour into the torso's texels behind it (exactly painted parts: the torso's exact texels
+    fell from ≥ 80 % to 77 %), though the shot's own views hide it (+0.04 dB on the real clip)."""
 
     min_observed_fraction: float = 0.02
     """A part whose seen texels are fewer than this fraction of its texture counts as unseen
