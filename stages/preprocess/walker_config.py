@@ -120,7 +120,10 @@ class WalkerSelectConfig:
     cannot tell a crack from a true concavity (armpit, crotch), so the radius is a trade:
     measured after the whole capture (`bench/silhouette_iou.py`, tests/test_resynthesis.py),
     real silhouette IoU / synthetic walker-box PSNR are 0.722 / 28.38 dB at 0 (no closing),
-    0.766 / 28.03 dB at 0.013 and 0.777 / 27.68 dB at 0.018. 0 turns it off."""
+    0.766 / 28.04 dB at 0.013 and 0.777 / 27.68 dB at 0.018 (the 0 and 0.018 synthetic figures
+    with the texture limits then at 85° / 2 cm, which moved them by under 0.1 dB). Reproduce
+    with `walkcap capture VIDEO -o RUN --set preprocess.walker.solid_close_frac=F`. 0 turns
+    it off."""
     solid_hole_frac: float = 0.05
     """Holes in the walker's silhouette smaller than this fraction of its area are filled
     (camouflage); larger ones (between the legs, between an arm and the torso) stay open."""
