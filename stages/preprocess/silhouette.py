@@ -35,18 +35,15 @@ def solid_silhouette(mask: np.ndarray, close_frac: float, max_hole_frac: float) 
         return mask.copy()
     cols = np.flatnonzero(mask.any(axis=0))
     radius = round(close_frac * (rows[-1] - rows[0] + 1))
-    h, w = mask.shape
-    # Work in the mask's box with a margin the closing cannot reach past: same result as on the
-    # whole frame, at the cost of the box only.
+    # Work in the mask's box, padded with background by more than the closing reaches: the same
+    # result as on the whole frame, at the cost of the box only, and a silhouette at the
+    # frame's edge is neither glued to it nor has holes that open onto it.
     pad = radius + 1
-    y0, y1 = max(0, rows[0] - pad), min(h, rows[-1] + pad + 1)
-    x0, x1 = max(0, cols[0] - pad), min(w, cols[-1] + pad + 1)
-    sub = mask[y0:y1, x0:x1].view(np.uint8)
+    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    sub = cv2.copyMakeBorder(mask[y0:y1, x0:x1].view(np.uint8), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
     if radius >= 1:
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-        # Pad with background so the closing does not glue the silhouette to the frame's edge.
-        padded = cv2.copyMakeBorder(sub, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
-        sub = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad]
+        sub = cv2.morphologyEx(sub, cv2.MORPH_CLOSE, kernel)
     solid = sub.astype(bool)
     if max_hole_frac > 0:
         _, labels, stats, _ = cv2.connectedComponentsWithStats((~solid).view(np.uint8), connectivity=4)
@@ -56,5 +53,5 @@ def solid_silhouette(mask: np.ndarray, close_frac: float, max_hole_frac: float) 
         hole[0] = False  # label 0 is the silhouette itself
         solid |= hole[labels]
     out = np.zeros_like(mask)
-    out[y0:y1, x0:x1] = solid
+    out[y0:y1, x0:x1] = solid[pad:-pad, pad:-pad]  # a closing stays inside the mask's box
     return out
