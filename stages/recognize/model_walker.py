@@ -216,6 +216,62 @@ SUBPIXEL_BITS = 8
 """Fractional bits of the polygon vertices handed to cv2.fillPoly (sub-pixel placement)."""
 
 
+class PartPlacement:
+    """Where the parts of postures `theta` lie in the canonical raster: the planar forward
+    kinematics, each part's depth scale and the painter's order, computed once; `polygon` places
+    one part's outline at a given width (the width fit re-places a group's parts, not the body).
+
+    Args:
+        theta: (P, 12) in-plane joint angles, radians.
+        supersample: the polygons' raster is `supersample`× finer than the canonical one.
+    """
+
+    def __init__(self, theta: np.ndarray, body: Body, frame: CanonicalFrame, view: ViewGeometry = ViewGeometry(),
+                 supersample: int = 1) -> None:
+        theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
+        if theta.shape[1:] != (12,):
+            raise ValueError(f"theta must be (P, 12), got {theta.shape}")
+        self.body, self.frame, self.supersample = body, frame, int(supersample)
+        self.count = theta.shape[0]
+        self._joints = planar_joint_positions(np.zeros((theta.shape[0], 2)), theta, body, facing=1)  # (P, 12, 2)
+        self._angles = segment_angles(theta)  # (P, 12)
+        z = part_lateral_offsets(body) * view.near_side  # > 0: towards the camera
+        if math.isfinite(view.distance_m):
+            self._k = (view.distance_m - z) / view.distance_m  # plane metres per canonical metre, per part
+        else:
+            self._k = np.ones(12)
+        self.order = np.argsort(z, kind="stable")
+        """(12,) part indices far to near: the painter's order."""
+        self._eye = np.array([view.forward_m, view.height_m])
+
+    def polygon(self, j: int, width_scale: float = 1.0) -> np.ndarray:
+        """(P, V, 2) int32 cv2 sub-pixel vertices (`SUBPIXEL_BITS` fractional bits, pixel centres
+        at integers) of part `j`'s outline, its in-plane semi-axis times `width_scale`."""
+        spec = self.body.part(j)
+        if width_scale != 1.0:
+            spec = scaled_part_spec(spec, float(width_scale))
+        loc = part_outline(spec)
+        c, s = np.cos(self._angles[:, j]), np.sin(self._angles[:, j])
+        joints, eye, k, frame, ss = self._joints, self._eye, self._k, self.frame, self.supersample
+        # Joint-local X maps to (cos φ, sin φ), local Y to (−sin φ, cos φ) (schemas.kinematics).
+        px = joints[:, j, None, 0] + c[:, None] * loc[None, :, 0] - s[:, None] * loc[None, :, 1]
+        py = joints[:, j, None, 1] + s[:, None] * loc[None, :, 0] + c[:, None] * loc[None, :, 1]
+        # A point of part j's depth plane appears at eye + (point − eye) / k in the root's plane.
+        u = eye[0] + (px - eye[0]) / k[j]
+        v = eye[1] + (py - eye[1]) / k[j]
+        # walkcap pixel (centre at +½) → cv2 sub-pixel grid (centres at integers) at ss×.
+        gx = (frame.root_px[0] + u * frame.px_per_m) * ss - 0.5
+        gy = (frame.root_px[1] - v * frame.px_per_m) * ss - 0.5
+        return np.rint(np.stack([gx, gy], axis=-1) * (1 << SUBPIXEL_BITS)).astype(np.int32)
+
+
+def _width_scales(width_scales: np.ndarray | None) -> np.ndarray:
+    scales = np.ones(12) if width_scales is None else np.asarray(width_scales, dtype=np.float64)
+    if scales.shape != (12,):
+        raise ValueError(f"width_scales must be (12,), got {scales.shape}")
+    return scales
+
+
 def part_polygons(
     theta: np.ndarray,
     body: Body,
@@ -242,40 +298,58 @@ def part_polygons(
         joint order, (P, V, 2) int32 cv2 sub-pixel vertices with `SUBPIXEL_BITS` fractional
         bits, pixel centres at integers).
     """
-    theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
-    if theta.shape[1:] != (12,):
-        raise ValueError(f"theta must be (P, 12), got {theta.shape}")
-    ss = int(supersample)
-    joints = planar_joint_positions(np.zeros((theta.shape[0], 2)), theta, body, facing=1)  # (P, 12, 2)
-    angles = segment_angles(theta)  # (P, 12)
-    z = part_lateral_offsets(body) * view.near_side  # > 0: towards the camera
-    if math.isfinite(view.distance_m):
-        k = (view.distance_m - z) / view.distance_m  # plane metres per canonical metre, per part
-    else:
-        k = np.ones(12)
-    order = np.argsort(z, kind="stable")  # far to near: painter's algorithm
-    scales = np.ones(12) if width_scales is None else np.asarray(width_scales, dtype=np.float64)
-    if scales.shape != (12,):
-        raise ValueError(f"width_scales must be (12,), got {scales.shape}")
-    eye = np.array([view.forward_m, view.height_m])
-    polys = []
-    for j in range(12):
-        spec = body.part(j)
-        if scales[j] != 1.0:
-            spec = scaled_part_spec(spec, float(scales[j]))
-        loc = part_outline(spec)
-        c, s = np.cos(angles[:, j]), np.sin(angles[:, j])
-        # Joint-local X maps to (cos φ, sin φ), local Y to (−sin φ, cos φ) (schemas.kinematics).
-        px = joints[:, j, None, 0] + c[:, None] * loc[None, :, 0] - s[:, None] * loc[None, :, 1]
-        py = joints[:, j, None, 1] + s[:, None] * loc[None, :, 0] + c[:, None] * loc[None, :, 1]
-        # A point of part j's depth plane appears at eye + (point − eye) / k in the root's plane.
-        u = eye[0] + (px - eye[0]) / k[j]
-        v = eye[1] + (py - eye[1]) / k[j]
-        # walkcap pixel (centre at +½) → cv2 sub-pixel grid (centres at integers) at ss×.
-        gx = (frame.root_px[0] + u * frame.px_per_m) * ss - 0.5
-        gy = (frame.root_px[1] - v * frame.px_per_m) * ss - 0.5
-        polys.append(np.rint(np.stack([gx, gy], axis=-1) * (1 << SUBPIXEL_BITS)).astype(np.int32))
-    return order, polys
+    placement = PartPlacement(theta, body, frame, view, supersample)
+    scales = _width_scales(width_scales)
+    return placement.order, [placement.polygon(j, float(scales[j])) for j in range(12)]
+
+
+class SilhouetteRaster:
+    """Silhouettes of fixed postures at changing part widths: the same pixels as
+    `render_silhouettes`, for the width fit's inner loop (stages.recognize.shape_fit).
+
+    A trial there changes the widths of one group of parts: the polygons of each (part, width)
+    are kept, and `fine` rasterises a subset of the parts once so that `render` adds only the
+    changed ones to it (the silhouette is the union of the parts on the fine grid, so the order
+    of filling does not matter).
+    """
+
+    SUPERSAMPLE = 2
+
+    def __init__(self, theta: np.ndarray, body: Body, frame: CanonicalFrame, view: ViewGeometry = ViewGeometry()) -> None:
+        self._placement = PartPlacement(theta, body, frame, view, self.SUPERSAMPLE)
+        self._polygons: dict[tuple[int, float], np.ndarray] = {}
+        self.frame = frame
+        self.count = self._placement.count
+
+    def _polygon(self, j: int, scale: float) -> np.ndarray:
+        key = (j, float(scale))
+        poly = self._polygons.get(key)
+        if poly is None:
+            poly = self._polygons[key] = self._placement.polygon(j, float(scale))
+        return poly
+
+    def fine(self, width_scales: np.ndarray | None, parts=range(12), base: np.ndarray | None = None) -> np.ndarray:
+        """(P, 2H, 2W) uint8, 255 where any of `parts` (at `width_scales`, (12,)) covers a
+        sub-pixel, added to a copy of `base` (an earlier `fine`) when given."""
+        scales = _width_scales(width_scales)
+        ss = self.SUPERSAMPLE
+        shape = (self.count, self.frame.height * ss, self.frame.width * ss)
+        out = np.zeros(shape, np.uint8) if base is None else base.copy()
+        for j in parts:  # one call per part: fillPoly's even-odd rule would cut overlaps out
+            poly = self._polygon(j, scales[j])
+            for i in range(self.count):
+                cv2.fillPoly(out[i], [poly[i]], 255, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+        return out
+
+    def render(self, width_scales: np.ndarray | None, parts=range(12), base: np.ndarray | None = None) -> np.ndarray:
+        """(P, H, W) bool silhouettes of `base` plus `parts` (see `fine`): a pixel is the
+        walker's where more than half its sub-pixels are (3 of 4: an exact half counts as
+        background, as in `render_model_walkers`)."""
+        fine = self.fine(width_scales, parts, base)
+        h, w = self.frame.height, self.frame.width
+        # One area average over the stacked frames: the 2× blocks never straddle two frames.
+        area = cv2.resize(fine.reshape(-1, w * self.SUPERSAMPLE), (w, self.count * h), interpolation=cv2.INTER_AREA)
+        return area.reshape(self.count, h, w) > 128
 
 
 def render_silhouettes(
@@ -293,17 +367,8 @@ def render_silhouettes(
     area average per pose; a pixel is the walker's where more than half its sub-pixels are
     (3 of 4: as there, an exact half counts as background).
     """
-    ss = 2
-    _, polys = part_polygons(theta, body, frame, view, ss, width_scales)
-    count = polys[0].shape[0]
-    fine = np.zeros((frame.height * ss, frame.width * ss), np.uint8)
-    out = np.empty((count, frame.height, frame.width), bool)
-    for i in range(count):
-        fine[:] = 0
-        for p in polys:  # one call per part: fillPoly's even-odd rule would cut overlaps out
-            cv2.fillPoly(fine, [p[i]], 255, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
-        out[i] = cv2.resize(fine, (frame.width, frame.height), interpolation=cv2.INTER_AREA) > 128
-    return out
+    scales = _width_scales(width_scales)
+    return SilhouetteRaster(theta, body, frame, view).render(scales)
 
 
 def render_model_walkers(
@@ -417,6 +482,8 @@ __all__ = [
     "CHAIN_NAMES",
     "CanonicalFrame",
     "ModelWalkers",
+    "PartPlacement",
+    "SilhouetteRaster",
     "ViewGeometry",
     "canonical_frame",
     "chain_depth_rank",

@@ -17,7 +17,7 @@ per shot, what the prior does not say and the posture does not change:
 
 Both maximise the overlap (IoU) of the model silhouette with the walker mask in the canonical
 raster, over a bounded sample of the frames the gait line fitted: a coordinate search of the
-widths, each candidate re-rasterised (`model_walker.render_silhouettes`, ~0.1 ms a frame),
+widths, each candidate re-rasterising only the parts it widens (`model_walker.SilhouetteRaster`),
 alternating with the translations. numpy and OpenCV.
 """
 
@@ -32,8 +32,8 @@ import numpy as np
 from schemas.body import JOINT_NAMES, Body
 from stages.recognize.model_walker import (
     CanonicalFrame,
+    SilhouetteRaster,
     ViewGeometry,
-    render_silhouettes,
 )
 
 WIDTH_GROUPS: tuple[str, ...] = ("torso", "head", "upper_arm", "forearm", "thigh", "shank", "foot")
@@ -151,15 +151,17 @@ def fit_widths(
     views = [view] * len(theta) if isinstance(view, ViewGeometry) else list(view)
     if len(views) != len(theta):
         raise ValueError(f"{len(views)} views for {len(theta)} frames")
-    # Frames seen from the same view are rendered together.
-    by_view: dict[ViewGeometry, np.ndarray] = {}
+    # Frames seen from the same view are rendered together; their postures do not change, so
+    # each view's parts are placed once and a trial re-rasterises only the group it widens.
+    by_view: dict[ViewGeometry, list[int]] = {}
     for i, v in enumerate(views):
         by_view.setdefault(v, []).append(i)
+    rasters = [(idx, SilhouetteRaster(theta[idx], body, frame, v)) for v, idx in by_view.items()]
 
-    def render(sc: np.ndarray) -> np.ndarray:
+    def render(sc: np.ndarray, parts=range(12), bases: list | None = None) -> np.ndarray:
         out = np.empty(masks.shape, bool)
-        for v, idx in by_view.items():
-            out[idx] = render_silhouettes(theta[idx], body, frame, v, sc[PART_GROUP])
+        for r, (idx, raster) in enumerate(rasters):
+            out[idx] = raster.render(sc[PART_GROUP], parts, None if bases is None else bases[r])
         return out
 
     scales = np.ones(len(WIDTH_GROUPS))
@@ -173,10 +175,13 @@ def fit_widths(
         moved = shift_masks(masks, shifts)
         current = float(_iou(render(scales), moved).mean())
         for gi in range(len(scales)):
+            group = np.flatnonzero(PART_GROUP == gi)
+            others = np.flatnonzero(PART_GROUP != gi)
+            bases = [raster.fine(scales[PART_GROUP], others) for _, raster in rasters]
             for factor in (math.exp(-2 * step), math.exp(-step), math.exp(step), math.exp(2 * step)):
                 trial = scales.copy()
                 trial[gi] = float(np.clip(scales[gi] * factor, lo, hi))
-                score = float(_iou(render(trial), moved).mean())
+                score = float(_iou(render(trial, group, bases), moved).mean())
                 if score > current + 1e-9:
                     current, scales = score, trial
         step *= 0.5
