@@ -116,8 +116,14 @@ def walker_points_world(body: Body, motion: Motion, meshes: list[PartMesh] | Non
 _EXTENT_CHUNK = 64
 
 
-def author_walker_animation(stage: Usd.Stage, motion: Motion, body: Body, start_frame: int = 0) -> UsdSkel.Animation:
-    """Define the SkelAnimation (T, R and S at every frame), bind it, and author the SkelRoot extent."""
+def author_walker_animation(stage: Usd.Stage, motion: Motion, body: Body, start_frame: int = 0,
+                            width_scales: np.ndarray | None = None) -> UsdSkel.Animation:
+    """Define the SkelAnimation (T, R and S at every frame), bind it, and author the SkelRoot extent.
+
+    With `width_scales` (12,) other than all ones, the part meshes are overridden at those
+    widths too (`author_part_widths`) and the extent is that of the widened parts (computed
+    once: it is every vertex at every frame, the costly part of this).
+    """
     anim = UsdSkel.Animation.Define(stage, prims.ANIMATION)
     anim.CreateJointsAttr(Vt.TokenArray(list(JOINT_PATHS)))
     tr_attr = anim.CreateTranslationsAttr()
@@ -133,7 +139,11 @@ def author_walker_animation(stage: Usd.Stage, motion: Motion, body: Body, start_
         sc_attr.Set(ones, t)
     skel_prim = stage.OverridePrim(prims.SKELETON)
     UsdSkel.BindingAPI.Apply(skel_prim).CreateAnimationSourceRel().SetTargets([Sdf.Path(prims.ANIMATION)])
-    _author_walker_extent(stage, body, motion, part_meshes(body), start_frame)
+    widened = width_scales is not None and bool(np.any(np.asarray(width_scales) != 1.0))
+    meshes = scaled_part_meshes(body, width_scales) if widened else part_meshes(body)
+    _author_walker_extent(stage, body, motion, meshes, start_frame)
+    if widened:
+        _author_part_meshes(stage, body, meshes)
     return anim
 
 
@@ -152,20 +162,26 @@ def _author_walker_extent(stage: Usd.Stage, body: Body, motion: Motion, meshes: 
                        Usd.TimeCode(start_frame + k))
 
 
-def author_part_widths(stage: Usd.Stage, body: Body, motion: Motion, scales: np.ndarray, start_frame: int = 0) -> None:
-    """Override the part meshes' points and extents, and the SkelRoot's extent, at width `scales`.
-
-    `scales` (12,) multiplies each part's in-plane semi-axis `a` (`scaled_part_spec`). The
-    points are the bind-pose points in skeleton space, as the model layer authors them; their
-    topology and `st` stay the model layer's.
-    """
-    meshes = scaled_part_meshes(body, scales)
+def _author_part_meshes(stage: Usd.Stage, body: Body, meshes: list[PartMesh]) -> None:
+    """Override each part mesh's points and extent with `meshes` (joint-local, joint order)."""
     bind = bind_matrices(body)
     for j, (name, mesh) in enumerate(zip(JOINT_NAMES, meshes)):
         pts = transform_points(bind[j], mesh.points).astype(np.float32)
         um = UsdGeom.Mesh(stage.OverridePrim(prims.part_mesh_path(name)))
         um.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts))
         um.CreateExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))]))
+
+
+def author_part_widths(stage: Usd.Stage, body: Body, motion: Motion, scales: np.ndarray, start_frame: int = 0) -> None:
+    """Override the part meshes' points and extents, and the SkelRoot's extent, at width `scales`.
+
+    `scales` (12,) multiplies each part's in-plane semi-axis `a` (`scaled_part_spec`). The
+    points are the bind-pose points in skeleton space, as the model layer authors them; their
+    topology and `st` stay the model layer's. (A stage that authors its animation too passes
+    the scales to `author_walker_animation` instead: one extent pass, not two.)
+    """
+    meshes = scaled_part_meshes(body, scales)
+    _author_part_meshes(stage, body, meshes)
     _author_walker_extent(stage, body, motion, meshes, start_frame)
 
 

@@ -33,7 +33,6 @@ from pipeline.usd import prims
 from pipeline.usd.camera import read_shot_camera
 from pipeline.usd.shot_info import author_gait, read_gait
 from pipeline.usd.walker import (
-    author_part_widths,
     author_walker_animation,
     read_motion,
     root_track_world,
@@ -138,9 +137,7 @@ def author_recognize_layer(
         fit={"recognize": recognize_quality(result)},
     )
     motion = fitted_motion(inputs.motion, result.theta_fit, result.root_offset, inputs.to_world, inputs.forward)
-    author_walker_animation(stage, motion, inputs.body, start_frame)
-    if np.any(result.width_scales != 1.0):
-        author_part_widths(stage, inputs.body, motion, result.width_scales, start_frame)
+    author_walker_animation(stage, motion, inputs.body, start_frame, result.width_scales)
 
 
 def recognize_quality(result: RecognizeResult) -> float:
