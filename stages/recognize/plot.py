@@ -42,6 +42,7 @@ def similarity_figure_png(result: RecognizeResult, frames: list[int] | None = No
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     s = np.asarray(result.similarity, dtype=np.float64)
     n = s.shape[0]
@@ -68,8 +69,10 @@ def similarity_figure_png(result: RecognizeResult, frames: list[int] | None = No
     ax.set_ylim(0.0, 1.0)
     ax.set_xlabel("frame k")
     ax.set_ylabel("pose p")
+    # Titles at a fixed height (y=1): nothing is drawn above the axes, and matplotlib's automatic
+    # placement measures every tick label of every panel to find that out (a third of the draw).
     ax.set_title(f"recognize: s(k, p) (eq. 8); phase {fit.phase:.3f}, residual {fit.residual_rms:.3f} cycles, "
-                 f"inliers {fit.inlier_fraction:.0%}, L/R confidence {fit.lr_confidence:.2f}", fontsize=9)
+                 f"inliers {fit.inlier_fraction:.0%}, L/R confidence {fit.lr_confidence:.2f}", fontsize=9, y=1.0)
     ax.legend(loc="upper right", fontsize=7, framealpha=0.6)
     for i, f in enumerate(frames):
         a = fig.add_subplot(grid[1 + i // cols, i % cols])
@@ -78,7 +81,9 @@ def similarity_figure_png(result: RecognizeResult, frames: list[int] | None = No
         a.axvline(fit.p_fit[f], color="tab:blue", lw=1.2)
         a.axvline(np.mod(fit.p_fit[f] + 0.5, 1.0), color="tab:blue", lw=0.7, ls=":")
         a.set_xlim(0.0, 1.0)
-        a.set_title(f"frame {f}" + ("" if used[f] else " (not used)"), fontsize=8)
+        a.set_xticks([0.0, 0.5, 1.0])
+        a.yaxis.set_major_locator(MaxNLocator(3))
+        a.set_title(f"frame {f}" + ("" if used[f] else " (not used)"), fontsize=8, y=1.0)
         a.tick_params(labelsize=7)
         if i % cols == 0:
             a.set_ylabel("s", fontsize=8)
