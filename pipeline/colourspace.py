@@ -4,6 +4,13 @@ walkcap treats 8-bit video frames and colour textures as sRGB-encoded Rec.709-pr
 (what consumer cameras and displays assume) and does all photometric work (mosaics, texture
 merging, rendering, error metrics) on linear values. The 8-bit decode uses a 256-entry lookup
 table computed once by colour-science's sRGB EOTF, so per-frame cost is one gather.
+
+Importing colour-science costs over a second of CPU per process, so it is imported on first
+use. The 8-bit tables (`srgb8_to_linear`'s decode, `linear16_to_srgb8_table`'s encode of the
+65536 linear values k / 65535) are colour-science's output stored in
+`assets/srgb8_tables.npz` (`build_srgb8_tables`, checked against colour-science by
+tests/test_colourspace.py; `python -m pipeline.colourspace` rewrites it), so a stage that
+needs only them never imports it.
 """
 
 from __future__ import annotations
@@ -12,11 +19,11 @@ import atexit
 import os
 import typing
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
-os.environ.setdefault("COLOUR_SCIENCE__FILTER_USAGE_WARNINGS", "True")
-import colour  # noqa: E402  (after the warning filter above)
+TABLES_FILE = Path(__file__).parent / "assets" / "srgb8_tables.npz"
 
 # Empty typing's @overload registry at exit, or nanobind reports "leaked 2 instances ... TypeDesc"
 # whenever torch is loaded too. The chain: colour.io.image registers @overload stubs whose
@@ -27,10 +34,37 @@ import colour  # noqa: E402  (after the warning filter above)
 atexit.register(typing.clear_overloads)
 
 
-@lru_cache(maxsize=1)
-def _srgb8_lut() -> np.ndarray:
+def _colour():
+    """colour-science, imported on first use (about a second)."""
+    os.environ.setdefault("COLOUR_SCIENCE__FILTER_USAGE_WARNINGS", "True")
+    import colour  # (after the warning filter above)
+
+    return colour
+
+
+def build_srgb8_tables() -> dict[str, np.ndarray]:
+    """The 8-bit tables from colour-science: 'decode' (256,) float32 linear value of each sRGB
+    code; 'encode16' (65536,) uint8 `linear_to_srgb8` of k / 65535."""
     codes = np.arange(256, dtype=np.float64) / 255.0
-    return np.asarray(colour.models.eotf_sRGB(codes), dtype=np.float32)
+    decode = np.asarray(_colour().models.eotf_sRGB(codes), dtype=np.float32)
+    encode16 = linear_to_srgb8(np.arange(65536, dtype=np.float64) / 65535.0)
+    return {"decode": decode, "encode16": encode16}
+
+
+@lru_cache(maxsize=1)
+def _tables() -> dict[str, np.ndarray]:
+    with np.load(TABLES_FILE) as data:
+        return {name: data[name] for name in data.files}
+
+
+def _srgb8_lut() -> np.ndarray:
+    return _tables()["decode"]
+
+
+def linear16_to_srgb8_table() -> np.ndarray:
+    """(65536,) uint8: entry k is `linear_to_srgb8(k / 65535)` (an encode of linear values held
+    as uint16 × 65535 is one gather)."""
+    return _tables()["encode16"]
 
 
 def srgb8_to_linear(image: np.ndarray) -> np.ndarray:
@@ -43,12 +77,12 @@ def srgb8_to_linear(image: np.ndarray) -> np.ndarray:
 
 def srgb_to_linear(values: np.ndarray) -> np.ndarray:
     """sRGB-encoded floats in [0, 1] → linear floats (float32)."""
-    return np.asarray(colour.models.eotf_sRGB(np.clip(values, 0.0, 1.0)), dtype=np.float32)
+    return np.asarray(_colour().models.eotf_sRGB(np.clip(values, 0.0, 1.0)), dtype=np.float32)
 
 
 def linear_to_srgb(values: np.ndarray) -> np.ndarray:
     """Linear floats → sRGB-encoded floats in [0, 1] (float32); values are clipped to [0, 1]."""
-    return np.asarray(colour.models.eotf_inverse_sRGB(np.clip(values, 0.0, 1.0)), dtype=np.float32)
+    return np.asarray(_colour().models.eotf_inverse_sRGB(np.clip(values, 0.0, 1.0)), dtype=np.float32)
 
 
 def linear_to_srgb8(values: np.ndarray) -> np.ndarray:
@@ -58,10 +92,16 @@ def linear_to_srgb8(values: np.ndarray) -> np.ndarray:
 
 def srgb8_to_lab(image: np.ndarray) -> np.ndarray:
     """uint8 sRGB (..., 3) → CIE L*a*b* (D65), float64."""
+    colour = _colour()
     xyz = colour.sRGB_to_XYZ(image.astype(np.float64) / 255.0)
     return colour.XYZ_to_Lab(xyz)
 
 
 def delta_e2000(lab_a: np.ndarray, lab_b: np.ndarray) -> np.ndarray:
     """CIEDE2000 colour difference of two L*a*b* arrays (..., 3)."""
-    return np.asarray(colour.delta_E(lab_a, lab_b, method="CIE 2000"))
+    return np.asarray(_colour().delta_E(lab_a, lab_b, method="CIE 2000"))
+
+
+if __name__ == "__main__":  # rewrite the stored tables from colour-science
+    np.savez_compressed(TABLES_FILE, **build_srgb8_tables())
+    print(f"wrote {TABLES_FILE}")

@@ -1,0 +1,37 @@
+"""pipeline.colourspace's stored 8-bit tables are colour-science's own output, and the stage
+that needs only them does not import colour-science (over a second of CPU per process)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import colourspace
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_stored_tables_are_colour_sciences():
+    stored = colourspace._tables()
+    fresh = colourspace.build_srgb8_tables()
+    assert sorted(stored) == sorted(fresh)
+    for name, table in fresh.items():
+        assert stored[name].dtype == table.dtype and np.array_equal(stored[name], table), name
+
+
+def test_tables_agree_with_the_float_functions():
+    codes = np.arange(256, dtype=np.uint8)
+    assert np.array_equal(colourspace.srgb8_to_linear(codes), colourspace.srgb_to_linear(codes / 255.0))
+    k = np.arange(65536)
+    assert np.array_equal(colourspace.linear16_to_srgb8_table()[k], colourspace.linear_to_srgb8(k / 65535.0))
+
+
+def test_tables_need_no_colour_science():
+    code = ("import sys; import numpy as np; from pipeline.colourspace import srgb8_to_linear, linear16_to_srgb8_table; "
+            "srgb8_to_linear(np.zeros(3, np.uint8)); linear16_to_srgb8_table(); "
+            "import stages.preprocess.mosaic as m; m._colour_tables(); print('colour' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
