@@ -23,21 +23,25 @@ the number of frames):
 
 from __future__ import annotations
 
+import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 
-import threading
-import time
-
 import numpy as np
 
 from stages.preprocess.camera_fit import CameraFit, background_plane_corners, fit_camera
 from stages.preprocess.config import PreprocessConfig
-from stages.preprocess.mosaic import build_mosaic, mosaic_in_frame, prepare_colour_tables
-from stages.preprocess.movers import background_spread, blobs, mover_mask, previous_in_frame
+from stages.preprocess.mosaic import build_mosaic, mosaic_in_frame
+from stages.preprocess.movers import (
+    background_spread,
+    blobs,
+    mover_mask,
+    previous_in_frame,
+)
 from stages.preprocess.placement import Placement, place_walker
 from stages.preprocess.pursuit import HeadTorsoPursuit
 from stages.preprocess.registration import poor_frames, register_frames
@@ -265,8 +269,6 @@ def preprocess(
         seconds[name] = round(now - clock, 3)
         clock = now
 
-    # colour-science's import (about a second) runs beside the registration, which needs none.
-    prepare_colour_tables()
     measured = register_frames(frames(), cfg.registration, bar("registration"), frame_count)
     provisional = fit_camera(measured, size[0], size[1], PROVISIONAL_DEPTH_M, cfg.camera_fit)
     motion = model_motion(measured, provisional, cfg)

@@ -35,7 +35,6 @@ in advance from the geometry alone (the registration is known before this pass):
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable, Iterable
 from functools import lru_cache
 
@@ -49,35 +48,20 @@ from stages.preprocess.types import CameraMotion, Mosaic
 ProgressFn = Callable[[int, int], None]
 
 
-_TABLES_LOCK = threading.Lock()
-
-
 @lru_cache(maxsize=1)
 def _colour_tables() -> tuple[np.ndarray, np.ndarray]:
     """(linear × 65535 → sRGB8 (65536,) uint8, sRGB8 → linear × 65535 (256,) uint16), from
-    pipeline.colourspace (colour-science), imported here: importing it takes about a second,
-    which `prepare_colour_tables` lets the registration pass hide."""
-    from pipeline.colourspace import linear_to_srgb8, srgb8_to_linear
+    pipeline.colourspace's tables (colour-science's encode and decode, stored: no import)."""
+    from pipeline.colourspace import linear16_to_srgb8_table, srgb8_to_linear
 
-    encode = linear_to_srgb8(np.arange(65536, dtype=np.float64) / 65535.0)
     decode = np.rint(srgb8_to_linear(np.arange(256, dtype=np.uint8)).astype(np.float64) * 65535.0).astype(np.uint16)
-    return encode, decode
-
-
-def prepare_colour_tables() -> threading.Thread:
-    """Start building the mosaic's colour tables (and importing colour-science) in a thread;
-    the first mosaic then finds them ready. Returns the (started) thread."""
-    thread = threading.Thread(target=_encode_lut, name="colour-tables")
-    thread.start()
-    return thread
+    return linear16_to_srgb8_table(), decode
 
 
 def _encode_lut() -> np.ndarray:
-    """Linear × 65535 (uint16 index) → sRGB8, from pipeline.colourspace's encode: exact for
-    linear values on that grid, at the cost of one gather."""
-    with _TABLES_LOCK:
-        return _colour_tables()[0]
-
+    """Linear × 65535 (uint16 index) → sRGB8, pipeline.colourspace's encode: exact for linear
+    values on that grid, at the cost of one gather."""
+    return _colour_tables()[0]
 
 
 def _frame_rect(width: int, height: int) -> np.ndarray:
@@ -386,11 +370,9 @@ def _median_inlier_mean(cols: np.ndarray, valid: np.ndarray, tol_codes: float) -
     p = len(cnt)
     # Invalid samples carry 65535 (they sort last): an OR with an all-ones word where invalid.
     q = c | ((~v).view(np.uint8).astype(np.uint16) * np.uint16(65535))[..., None]
-    srt = np.sort(np.ascontiguousarray(q.transpose(1, 2, 0)), axis=2)  # (P, 3, n)
     lo = (np.maximum(cnt, 1) - 1) // 2
     hi = np.maximum(cnt, 1) // 2
-    med_lo = np.take_along_axis(srt, np.broadcast_to(lo[:, None, None], (p, 3, 1)), axis=2)[..., 0]
-    med_hi = np.take_along_axis(srt, np.broadcast_to(hi[:, None, None], (p, 3, 1)), axis=2)[..., 0]
+    med_lo, med_hi = _order_statistics(q, lo, hi)
     med = ((med_lo.astype(np.uint32) + med_hi) // 2).astype(np.uint16)
     # Inlier band: ± tol sRGB code values around the median, as linear uint16 bounds.
     code = _encode_lut()[med].astype(np.int16)
@@ -418,10 +400,62 @@ def _median_inlier_mean(cols: np.ndarray, valid: np.ndarray, tol_codes: float) -
     return out.reshape(h, w, 3), count.reshape(h, w) > 0
 
 
+_SORT_CHUNK = 16_384
+"""Values per sample row sorted at a time by `_order_statistics` (the rows then stay in cache)."""
+
+
+@lru_cache(maxsize=None)
+def _sorting_network(n: int) -> tuple[tuple[int, int], ...]:
+    """Compare-exchange pairs (i < j: min to i) that sort n values: Batcher's odd-even merge
+    sort for the next power of two, without the pairs that reach past n (those entries would
+    be +inf, which no comparator moves)."""
+    m = 1 << max(0, (n - 1).bit_length())
+    pairs = []
+    p = 1
+    while p < m:
+        k = p
+        while k >= 1:
+            for j in range(k % p, m - k, 2 * k):
+                for i in range(min(k, m - j - k)):
+                    if (i + j) // (2 * p) == (i + j + k) // (2 * p):
+                        pairs.append((i + j, i + j + k))
+            k //= 2
+        p *= 2
+    return tuple((i, j) for i, j in pairs if j < n)
+
+
+def _order_statistics(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The lo[p]-th and hi[p]-th smallest (0-based) of q (n, P, 3) along its first axis, per
+    pixel p and channel: ((P, 3), (P, 3)). `q` is overwritten.
+
+    A sorting network of whole-row minima and maxima (the same sorted values as np.sort, in a
+    fraction of its time: np.sort over 25 samples sorts 700 000 tiny rows one by one), over
+    chunks of pixels that fit in cache.
+    """
+    n, p, _ = q.shape
+    pairs = _sorting_network(n)
+    step = max(1, _SORT_CHUNK // 3)
+    out_lo = np.empty((p, 3), q.dtype)
+    out_hi = np.empty((p, 3), q.dtype)
+    tmp = np.empty((min(step, p), 3), q.dtype)
+    for s in range(0, p, step):
+        e = min(p, s + step)
+        rows = [q[i, s:e] for i in range(n)]
+        spare = tmp[: e - s]
+        for i, j in pairs:
+            np.minimum(rows[i], rows[j], out=spare)
+            np.maximum(rows[i], rows[j], out=rows[j])
+            rows[i], spare = spare, rows[i]
+        srt = np.stack(rows)
+        tmp = spare if len(spare) == len(tmp) else tmp
+        out_lo[s:e] = np.take_along_axis(srt, lo[None, s:e, None], axis=0)[0]
+        out_hi[s:e] = np.take_along_axis(srt, hi[None, s:e, None], axis=0)[0]
+    return out_lo, out_hi
+
+
 def _linear16_lut() -> np.ndarray:
     """sRGB code value → linear × 65535 (uint16), from pipeline.colourspace's decode."""
-    with _TABLES_LOCK:
-        return _colour_tables()[1]
+    return _colour_tables()[1]
 
 
 _INTERPOLATION = {"nearest": cv2.INTER_NEAREST, "linear": cv2.INTER_LINEAR, "cubic": cv2.INTER_CUBIC}
