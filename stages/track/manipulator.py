@@ -24,6 +24,9 @@ Parameter vector q (14,): (u, v, θ_0..θ_11), u, v metres, θ radians. Pure num
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
 from pipeline.camera_model import CameraTrack
@@ -50,37 +53,64 @@ def planar_chain(q: np.ndarray, body: Body) -> tuple[np.ndarray, np.ndarray]:
     The walker faces +u (its forward); u, v are the torso centre. Matches
     schemas.kinematics.planar_joint_positions with facing +1.
     """
+    pose = chain_pose(q, body)
+    return pose.joints, pose.phi
+
+
+class ChainPose(NamedTuple):
+    """One pose's planar chain: joints (12, 2), φ (12,) and cos φ, sin φ (12,)."""
+
+    joints: np.ndarray
+    phi: np.ndarray
+    cos: np.ndarray
+    sin: np.ndarray
+
+
+def chain_pose(q: np.ndarray, body: Body) -> ChainPose:
+    """The planar chain of pose q (14,) (`planar_chain`), with cos φ and sin φ for `plane_points`.
+
+    Twelve joints: scalar arithmetic on Python floats (the same IEEE operations, in the same
+    order, as array code would do; a tracked frame asks for thousands of poses, and per-element
+    numpy calls on 12 scalars cost more than the arithmetic).
+    """
     q = np.asarray(q, dtype=np.float64)
-    theta = q[2:]
-    offsets = body.rest_offsets[:, :2]
-    phi = np.empty(12)
-    pos = np.empty((12, 2))
+    theta = q[2:].tolist()
+    offsets = body.rest_offsets[:, :2].tolist()
+    phi = [0.0] * 12
+    cs = [0.0] * 12
+    sn = [0.0] * 12
+    pos = [(0.0, 0.0)] * 12
     for j, parent in enumerate(PARENTS):
         if parent < 0:
-            pos[j] = q[:2]
+            pos[j] = (float(q[0]), float(q[1]))
             phi[j] = theta[j] + REST_Z_ANGLES[j]
-            continue
-        c, s = np.cos(phi[parent]), np.sin(phi[parent])
-        ox, oy = offsets[j]
-        pos[j] = pos[parent] + (c * ox - s * oy, s * ox + c * oy)
-        phi[j] = phi[parent] + theta[j] + REST_Z_ANGLES[j]
-    return pos, phi
+        else:
+            c, s = cs[parent], sn[parent]
+            ox, oy = offsets[j]
+            px, py = pos[parent]
+            pos[j] = (px + (c * ox - s * oy), py + (s * ox + c * oy))
+            phi[j] = phi[parent] + theta[j] + REST_Z_ANGLES[j]
+        cs[j], sn[j] = math.cos(phi[j]), math.sin(phi[j])
+    phi_a = np.array(phi)
+    return ChainPose(np.array(pos), phi_a, np.cos(phi_a), np.sin(phi_a))
 
 
-def plane_points(q: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def plane_points(q: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray,
+                 pose: ChainPose | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Plane positions of part-local points and what their Jacobian needs.
 
     Args:
         local: (S, 2) joint-local points, metres; part: (S,) their part index.
+        pose: `chain_pose(q, body)` when the caller has it already.
 
     Returns:
         (P (S, 2) plane metres, joints (12, 2), phi (12,)).
     """
-    joints, phi = planar_chain(q, body)
-    c, s = np.cos(phi[part]), np.sin(phi[part])
+    pose = chain_pose(q, body) if pose is None else pose
+    c, s = pose.cos[part], pose.sin[part]
     lx, ly = local[:, 0], local[:, 1]
-    p = joints[part] + np.stack([c * lx - s * ly, s * lx + c * ly], axis=1)
-    return p, joints, phi
+    p = pose.joints[part] + np.stack([c * lx - s * ly, s * lx + c * ly], axis=1)
+    return p, pose.joints, pose.phi
 
 
 def plane_jacobian(p: np.ndarray, joints: np.ndarray, part: np.ndarray) -> np.ndarray:
@@ -140,25 +170,47 @@ def chain_homographies(
 
 def project(h: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pixels (S, 2) and ∂x/∂P (S, 2, 2) of plane points P (S, 2) under per-point H (S, 3, 3)."""
-    hx = np.einsum("sab,sb->sa", h[:, :, :2], p) + h[:, :, 2]
+    hx = h[:, :, 0] * p[:, 0:1] + h[:, :, 1] * p[:, 1:2] + h[:, :, 2]
     w = hx[:, 2:3]
     x = hx[:, :2] / w
     d = (h[:, :2, :2] - x[:, :, None] * h[:, 2:3, :2]) / w[:, :, None]
     return x, d
 
 
+def plane_jacobian_columns(p: np.ndarray, joints: np.ndarray, part: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """(S, 2, K) the columns `params` (K,) of `plane_jacobian(p, joints, part)`, the same values."""
+    params = np.asarray(params)
+    jac = np.zeros((len(p), 2, len(params)))
+    jac[:, 0, params == 0] = 1.0
+    jac[:, 1, params == 1] = 1.0
+    at = np.flatnonzero(params >= 2)
+    if len(at):
+        js = params[at] - 2
+        lever = p[:, None, :] - joints[js][None, :, :]  # (S, K_j, 2)
+        anc = ANCESTORS[part][:, js]
+        jac[:, 0, at] = -lever[..., 1] * anc
+        jac[:, 1, at] = lever[..., 0] * anc
+    return jac
+
+
+def chain_rule(dxdp: np.ndarray, jac_p: np.ndarray) -> np.ndarray:
+    """(S, 2, K) ∂x/∂q = ∂x/∂P (S, 2, 2) · ∂P/∂q (S, 2, K), written out (two products per entry)."""
+    return dxdp[:, :, 0:1] * jac_p[:, None, 0, :] + dxdp[:, :, 1:2] * jac_p[:, None, 1, :]
+
+
 def image_points(
-    q: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray, h_parts: np.ndarray, jacobian: bool = True
+    q: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray, h_parts: np.ndarray, jacobian: bool = True,
+    pose: ChainPose | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Pixels (S, 2) of part-local points and, with `jacobian`, ∂x/∂q (S, 2, 14) (eqs. 13–16).
 
     `h_parts` is (12, 3, 3): the homography of each part's chain plane in this frame.
     """
-    p, joints, _ = plane_points(q, body, local, part)
+    p, joints, _ = plane_points(q, body, local, part, pose)
     x, dxdp = project(h_parts[part], p)
     if not jacobian:
         return x, None
-    return x, np.einsum("sab,sbq->saq", dxdp, plane_jacobian(p, joints, part))
+    return x, chain_rule(dxdp, plane_jacobian(p, joints, part))
 
 
 def planar_chain_batch(qs: np.ndarray, body: Body) -> tuple[np.ndarray, np.ndarray]:
@@ -185,7 +237,7 @@ def planar_chain_batch(qs: np.ndarray, body: Body) -> tuple[np.ndarray, np.ndarr
 def image_points_batch(qs: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray, h_parts: np.ndarray) -> np.ndarray:
     """(C, S, 2) pixels of part-local points (S, 2) under each of the poses qs (C, 14) (no Jacobian)."""
     joints, phi = planar_chain_batch(qs, body)
-    c, s = np.cos(phi[:, part]), np.sin(phi[:, part])  # (C, S)
+    c, s = np.cos(phi)[:, part], np.sin(phi)[:, part]  # (C, S)
     lx, ly = local[:, 0], local[:, 1]
     px = joints[:, part, 0] + c * lx - s * ly
     py = joints[:, part, 1] + s * lx + c * ly
@@ -206,13 +258,17 @@ __all__ = [
     "ANCESTORS",
     "N_PARAMS",
     "ROOT_PARAMS",
+    "ChainPose",
     "chain_homographies",
+    "chain_pose",
+    "chain_rule",
     "image_points",
     "image_points_batch",
     "planar_chain",
     "planar_chain_batch",
     "plane_from_image",
     "plane_jacobian",
+    "plane_jacobian_columns",
     "plane_points",
     "project",
 ]
