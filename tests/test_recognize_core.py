@@ -207,6 +207,28 @@ def test_template_sets_are_built_on_demand_and_kept_two_at_a_time():
         sets[7]
 
 
+def test_template_sets_build_one_set_ahead_in_a_worker():
+    import threading
+
+    built = []
+
+    def build(g):
+        built.append((g, threading.current_thread() is threading.main_thread()))
+        return f"set {g}"
+
+    with TemplateSets(build, [0, 1, 2], capacity=2, prefetch=True) as sets:
+        assert sets[0] == "set 0"
+        sets.prefetch(1)
+        sets.prefetch(2)  # one set ahead at most: ignored while 1 is being built
+        sets.prefetch(0)  # kept already: ignored
+        assert sets[1] == "set 1" and sets[2] == "set 2"
+        assert built == [(0, True), (1, False), (2, True)] and sets.builds == 3
+    assert sets._pool is None  # the worker is stopped on leaving the block
+    plain = TemplateSets(build, [0, 1], capacity=2)
+    plain.prefetch(1)  # without prefetch: builds nothing until asked
+    assert len(built) == 3 and plain[1] == "set 1" and built[-1] == (1, True)
+
+
 def test_unusable_frames_take_the_usable_frames_groups():
     n = 6
     obliquity = np.array([-0.9, -0.3, 0.0, 0.16, 0.31, 1.2])

@@ -35,7 +35,9 @@ import contextlib
 import math
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Self
 
 import cv2
 import numpy as np
@@ -319,19 +321,37 @@ class TemplateSets(Mapping[int, Templates]):
     and memory does not grow with the number of views a long shot shows. A set evicted and
     needed again is rebuilt (the same bytes: building is deterministic).
 
+    With `prefetch`, `prefetch(g)` builds set g in a worker thread while the caller matches
+    frames against the current set (the stage runs torch on one thread: the build's OpenCV and
+    torch calls release the GIL and take the other core); at most one set is being built ahead,
+    so memory holds `capacity` + 1 sets at most. Use as a context manager to stop the worker.
+
     Args:
         build: group → its template set.
         groups: every group that may be asked for (the mapping's keys).
         capacity: sets kept at once.
+        prefetch: build ahead in a worker thread when asked (`prefetch`).
     """
 
-    def __init__(self, build: Callable[[int], Templates], groups: Iterable[int], capacity: int = 2) -> None:
+    def __init__(self, build: Callable[[int], Templates], groups: Iterable[int], capacity: int = 2,
+                 prefetch: bool = False) -> None:
         self._build = build
         self._keys = tuple(sorted({int(g) for g in groups}))
         self._capacity = max(int(capacity), 1)
         self._sets: OrderedDict[int, Templates] = OrderedDict()
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="recognize-templates") if prefetch else None
+        self._ahead: tuple[int, Future] | None = None
         self.builds = 0
         """How many sets were built (rebuilds included)."""
+
+    def prefetch(self, group: int) -> None:
+        """Start building `group`'s set in the worker if it is neither kept nor being built (and
+        no other set is being built ahead); a no-op without `prefetch`."""
+        group = int(group)
+        if self._pool is None or self._ahead is not None or group in self._sets or group not in self._keys:
+            return
+        self._ahead = (group, self._pool.submit(self._build, group))
+        self.builds += 1
 
     def __getitem__(self, group: int) -> Templates:
         group = int(group)
@@ -340,10 +360,15 @@ class TemplateSets(Mapping[int, Templates]):
         if group in self._sets:
             self._sets.move_to_end(group)
             return self._sets[group]
+        if self._ahead is not None and self._ahead[0] == group:
+            t = self._ahead[1].result()
+            self._ahead = None
+        else:
+            t = self._build(group)
+            self.builds += 1
         while len(self._sets) >= self._capacity:
             self._sets.popitem(last=False)
-        t = self._sets[group] = self._build(group)
-        self.builds += 1
+        self._sets[group] = t
         return t
 
     def __iter__(self) -> Iterator[int]:
@@ -351,6 +376,19 @@ class TemplateSets(Mapping[int, Templates]):
 
     def __len__(self) -> int:
         return len(self._keys)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the worker (waiting for a build in progress) and drop a set built ahead."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        self._ahead = None
 
 
 # ---------------------------------------------------------------------------- result
@@ -453,7 +491,7 @@ def similarity_matrix(
 
     Args:
         templates: template set per obliquity group (all on one canonical raster; a dict or
-            a `TemplateSets`).
+            a `TemplateSets`, which is asked to build ahead the next group the frames show).
         groups: (N,) the group of each frame.
 
     Returns:
@@ -464,9 +502,18 @@ def similarity_matrix(
         zeros where there is none; under a kilobyte a frame, for the shape fit).
     """
     n = geometry.frame_count
+    prefetch = getattr(templates, "prefetch", None)
     first = templates[int(groups[0])]
     frame, device, p = first.frame, first.table.device, first.table.shape[1]
     del first  # holding a set here would keep it alive past its eviction from `templates`
+
+    def build_ahead(k: int) -> None:  # the first group after frame k's that differs from it
+        if prefetch is not None and k < n:
+            later = np.flatnonzero(groups[k:] != groups[k])
+            if len(later):
+                prefetch(int(groups[k + later[0]]))
+
+    build_ahead(0)
     affines = canonical_affines(geometry, frame)
     shifts = search_shifts(cfg.shift_radius_px)
     s_out = np.zeros((n, p), np.float32)
@@ -516,6 +563,7 @@ def similarity_matrix(
             count_out[k + sel] = res.edge_count.cpu().numpy()
             del t
         k += b
+        build_ahead(k - 1)
         if progress is not None:
             progress(k, n)
     if k < n:
@@ -609,10 +657,9 @@ def recognize(
     cfg = cfg or RecognizeConfig()
     device = resolve_device(cfg.device)
     groups = obliquity_groups(geometry, cfg.obliquity_step if cfg.perspective else 0.0)
-    with torch_threads(cfg.threads):
-        templates = TemplateSets(
+    with torch_threads(cfg.threads), TemplateSets(
             lambda g: build_templates(prior, body, group_view(geometry.view, g, cfg.obliquity_step), cfg, device),
-            np.unique(groups), capacity=2)
+            np.unique(groups), capacity=2, prefetch=device.type == "cpu") as templates:
         s, shift, count, masked, packed = similarity_matrix(frames, geometry, templates, groups, cfg, masks, progress)
     p_sim, peak = peak_poses(s)
     prominence = peak_prominence(s)
