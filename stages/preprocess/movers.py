@@ -53,6 +53,7 @@ import cv2
 import numpy as np
 
 from stages.preprocess.pixels import homography_ours_to_cv
+from stages.preprocess.quantiles import median
 from stages.preprocess.types import Blob
 from stages.preprocess.walker_config import MoverConfig
 
@@ -249,18 +250,18 @@ def _frame_stats(frame, background, valid, previous, pvalid, cfg: MoverConfig) -
         if vs is not None:
             use &= vs
         if use.sum() >= 64:
-            gain = float(np.clip(np.median(fsum[use] / bsum[use]), 0.5, 2.0))
+            gain = float(np.clip(median(fsum[use] / bsum[use]), 0.5, 2.0))
         if abs(gain - 1.0) <= 0.005:
             gain = 1.0
     d = np.abs(fs - gain * bs).max(axis=-1)
     d = d if vs is None else d[vs]
-    sigma = _MAD_TO_SIGMA * float(np.median(d)) if d.size else 0.0
+    sigma = _MAD_TO_SIGMA * median(d) if d.size else 0.0
     t_motion = float("inf")
     if previous is not None:
         ms = np.abs(fs - previous[::step, ::step].astype(np.float32)).max(axis=-1)
         if pvalid is not None:
             ms = ms[pvalid[::step, ::step]]
-        m_sigma = _MAD_TO_SIGMA * float(np.median(ms)) if ms.size else 0.0
+        m_sigma = _MAD_TO_SIGMA * median(ms) if ms.size else 0.0
         t_motion = max(cfg.motion_floor, cfg.motion_sigmas * m_sigma)
     return _FrameStats(gain, max(cfg.low_floor, cfg.low_sigmas * sigma), max(cfg.high_floor, cfg.high_sigmas * sigma), t_motion)
 

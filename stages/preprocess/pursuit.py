@@ -62,6 +62,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from stages.preprocess.quantiles import median
 from stages.preprocess.types import Pursuit, WalkerTrack
 from stages.preprocess.walker_config import PursuitConfig
 
@@ -286,7 +287,7 @@ class HeadTorsoPursuit:
                     # The noise scale, once per level, from the samples that carry information
                     # (template gradient): flat samples (inside or outside the silhouette) fit
                     # exactly, and their zero residuals would make every edge an outlier.
-                    sigma = max(1.4826 * float(np.median(np.abs(e[lvl.informative]))), cfg.min_sigma)
+                    sigma = max(1.4826 * median(np.abs(e[lvl.informative])), cfg.min_sigma)
                     cut = cfg.robust_c * sigma
                 w = np.clip(1.0 - (e / cut) ** 2, 0.0, None) ** 2
                 hess = sd.T @ (sd * w[:, None])

@@ -65,6 +65,7 @@ import numpy as np
 
 from stages.preprocess.config import RegistrationConfig
 from stages.preprocess.pixels import homography_cv_to_ours
+from stages.preprocess.quantiles import median, percentile
 from stages.preprocess.types import CameraMotion
 
 ProgressFn = Callable[[int, int], None]
@@ -278,8 +279,8 @@ class _Direct:
             used = len(e_all)
             # Noise scale from the smaller residuals (|e|'s 30th percentile is 0.385 σ for a
             # Gaussian): unlike the MAD it still holds when movers own most strong pixels.
-            med = np.median(e_all)
-            sigma = max(float(np.percentile(np.abs(e_all - med), 30)) / 0.385, 0.3)
+            med = median(e_all)
+            sigma = max(percentile(np.abs(e_all - med), 30) / 0.385, 0.3)
             c = _TUKEY_C * sigma
             hgg = np.zeros((8, 8))
             bg = np.zeros(8)
@@ -549,7 +550,7 @@ def _rms(h: np.ndarray, src: np.ndarray, dst: np.ndarray) -> float:
     if len(src) == 0:
         return float("nan")
     d2 = np.sum((_apply(h, src) - dst) ** 2, axis=1)
-    return float(np.sqrt(np.median(d2) / np.log(2.0)))
+    return float(np.sqrt(median(d2) / np.log(2.0)))
 
 
 def register_frames(
