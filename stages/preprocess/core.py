@@ -23,6 +23,7 @@ the number of frames):
 
 from __future__ import annotations
 
+import importlib
 import threading
 import time
 from collections import deque
@@ -260,6 +261,9 @@ def preprocess(
     """All passes (module docstring). `frames()` yields the processing-raster uint8 frames anew
     on every call; `progress(label)` gives a callback per pass. Raises NoWalkerError."""
     bar = progress or (lambda label: None)
+    # scipy.optimize (the mover tracker's assignment; 0.3-0.8 s of CPU to import) is imported
+    # beside the registration, which leaves the second core mostly idle and needs none of it.
+    threading.Thread(target=importlib.import_module, args=("scipy.optimize",), name="warm-scipy", daemon=True).start()
     seconds: dict[str, float] = {}
     clock = time.monotonic()
 
@@ -294,8 +298,9 @@ def preprocess(
         pursuit_job = pool.submit(walker_pass)
         mosaic = first
         if overlap:
+            # One thread: the pursuit (the longer of the two) has the other core.
             mosaic = build_mosaic(frames(), motion, cfg.mosaic, masks.movers_reader(),
-                                  bar("pursuit and mosaic, movers out"), frame_size=size)
+                                  bar("pursuit and mosaic, movers out"), frame_size=size, workers=1)
         pursuit, areas = pursuit_job.result()
     lap("pursuit and final mosaic")
     track = mark_shrunken_views(track, areas, fps)

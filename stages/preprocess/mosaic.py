@@ -36,7 +36,8 @@ in advance from the geometry alone (the registration is known before this pass):
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from functools import lru_cache
+from concurrent.futures import ThreadPoolExecutor
+from functools import cache, lru_cache
 
 import cv2
 import numpy as np
@@ -184,6 +185,7 @@ def build_mosaic(
     masks: Iterable[np.ndarray] | None = None,
     progress: ProgressFn | None = None,
     frame_size: tuple[int, int] | None = None,
+    workers: int = 2,
 ) -> Mosaic:
     """The background mosaic of a registered shot.
 
@@ -196,6 +198,8 @@ def build_mosaic(
         progress: optional progress(done, total) over the frames (total = motion.frame_count).
         frame_size: (width, height) of the frames; default: taken from the first frame (the
             geometry is then computed when it arrives).
+        workers: threads sharing the statistic's tiles (1 where the caller keeps the other
+            core busy).
 
     Returns:
         Mosaic: image (Hm, Wm, 3) uint8 sRGB, covered (Hm, Wm) bool, reference_to_mosaic (3, 3).
@@ -273,7 +277,7 @@ def build_mosaic(
             progress(k, t_count)
     if k != t_count:
         raise ValueError(f"got {k} frames, the motion has {t_count}")
-    image, covered = _robust_statistic(reservoir, motion, r2m, polys, wm, hm, width, height, cfg)
+    image, covered = _robust_statistic(reservoir, motion, r2m, polys, wm, hm, width, height, cfg, workers)
     return Mosaic(_extend_edges(image, covered, cfg.edge_fill_px), covered, r2m)
 
 
@@ -300,53 +304,62 @@ def _extend_edges(image: np.ndarray, covered: np.ndarray, radius: float) -> np.n
     return out
 
 
-def _robust_statistic(reservoir, motion, r2m, polys, wm, hm, width, height, cfg: MosaicConfig):
+def _robust_statistic(reservoir, motion, r2m, polys, wm, hm, width, height, cfg: MosaicConfig, workers: int = 1):
     """Per-pixel median + inlier mean of the reservoir, tile by tile, in linear light held as
     uint16 (value × 65535: steps far below one 8-bit code value anywhere on the sRGB curve,
-    half the memory of float32, and cheaper to warp and sort)."""
+    half the memory of float32, and cheaper to warp and sort). The tiles are independent
+    (OpenCV and numpy release the GIL): `workers` threads take them in turn."""
     out = np.zeros((hm, wm, 3), np.uint8)
     covered = np.zeros((hm, wm), bool)
     tile = max(16, int(cfg.tile))
     flag = _interpolation(cfg.interpolation)
     bboxes = {k: (polys[k].min(0), polys[k].max(0)) for k, _, _ in reservoir}
-    for ty in range(0, hm, tile):
-        for tx in range(0, wm, tile):
-            th, tw = min(tile, hm - ty), min(tile, wm - tx)
-            tile_corners = np.array([[tx, ty], [tx + tw, ty], [tx + tw, ty + th], [tx, ty + th]], float)
-            cols, valids = [], []
-            for k, frame, valid in reservoir:
-                lo, hi = bboxes[k]
-                if hi[0] < tx or lo[0] > tx + tw or hi[1] < ty or lo[1] > ty + th:
-                    continue
-                frame_to_tile = np.array([[1.0, 0, -tx], [0, 1.0, -ty], [0, 0, 1.0]]) @ r2m @ motion.to_reference[k]
-                # Decode only the part of the frame that lands in the tile (plus a margin for
-                # the interpolation), so the decode costs what the warp does.
-                src, w_src = _map(np.linalg.inv(r2m @ motion.to_reference[k]), tile_corners)
-                x0, y0, x1, y1 = 0, 0, width, height
-                if np.all(w_src > 0):
-                    x0 = int(np.clip(np.floor(src[:, 0].min()) - 2, 0, width))
-                    y0 = int(np.clip(np.floor(src[:, 1].min()) - 2, 0, height))
-                    x1 = int(np.clip(np.ceil(src[:, 0].max()) + 2, 0, width))
-                    y1 = int(np.clip(np.ceil(src[:, 1].max()) + 2, 0, height))
-                if x1 - x0 < 2 or y1 - y0 < 2:
-                    continue
-                h_cv = homography_ours_to_cv(frame_to_tile @ np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1.0]]))
-                col = cv2.warpPerspective(cv2.LUT(np.ascontiguousarray(frame[y0:y1, x0:x1]), _linear16_lut()), h_cv,
-                                          (tw, th), flags=flag, borderMode=cv2.BORDER_REPLICATE)
-                val = cv2.warpPerspective(valid[y0:y1, x0:x1], h_cv, (tw, th), flags=cv2.INTER_NEAREST,
-                                          borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
-                if not val.any():
-                    continue
-                cols.append(col)
-                valids.append(val)
-            if not cols:
-                out[ty:ty + th, tx:tx + tw] = cfg.fill_value
+
+    def one_tile(ty: int, tx: int) -> None:
+        th, tw = min(tile, hm - ty), min(tile, wm - tx)
+        tile_corners = np.array([[tx, ty], [tx + tw, ty], [tx + tw, ty + th], [tx, ty + th]], float)
+        cols, valids = [], []
+        for k, frame, valid in reservoir:
+            lo, hi = bboxes[k]
+            if hi[0] < tx or lo[0] > tx + tw or hi[1] < ty or lo[1] > ty + th:
                 continue
-            img, cov = _median_inlier_mean(np.stack(cols), np.stack(valids), cfg.inlier_tolerance)
-            enc = np.take(_encode_lut(), img)
-            enc[~cov] = cfg.fill_value
-            out[ty:ty + th, tx:tx + tw] = enc
-            covered[ty:ty + th, tx:tx + tw] = cov
+            frame_to_tile = np.array([[1.0, 0, -tx], [0, 1.0, -ty], [0, 0, 1.0]]) @ r2m @ motion.to_reference[k]
+            # Decode only the part of the frame that lands in the tile (plus a margin for
+            # the interpolation), so the decode costs what the warp does.
+            src, w_src = _map(np.linalg.inv(r2m @ motion.to_reference[k]), tile_corners)
+            x0, y0, x1, y1 = 0, 0, width, height
+            if np.all(w_src > 0):
+                x0 = int(np.clip(np.floor(src[:, 0].min()) - 2, 0, width))
+                y0 = int(np.clip(np.floor(src[:, 1].min()) - 2, 0, height))
+                x1 = int(np.clip(np.ceil(src[:, 0].max()) + 2, 0, width))
+                y1 = int(np.clip(np.ceil(src[:, 1].max()) + 2, 0, height))
+            if x1 - x0 < 2 or y1 - y0 < 2:
+                continue
+            h_cv = homography_ours_to_cv(frame_to_tile @ np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1.0]]))
+            col = cv2.warpPerspective(cv2.LUT(np.ascontiguousarray(frame[y0:y1, x0:x1]), _linear16_lut()), h_cv,
+                                      (tw, th), flags=flag, borderMode=cv2.BORDER_REPLICATE)
+            val = cv2.warpPerspective(valid[y0:y1, x0:x1], h_cv, (tw, th), flags=cv2.INTER_NEAREST,
+                                      borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+            if not val.any():
+                continue
+            cols.append(col)
+            valids.append(val)
+        if not cols:
+            out[ty:ty + th, tx:tx + tw] = cfg.fill_value
+            return
+        img, cov = _median_inlier_mean(np.stack(cols), np.stack(valids), cfg.inlier_tolerance)
+        enc = np.take(_encode_lut(), img)
+        enc[~cov] = cfg.fill_value
+        out[ty:ty + th, tx:tx + tw] = enc
+        covered[ty:ty + th, tx:tx + tw] = cov
+
+    tiles = [(ty, tx) for ty in range(0, hm, tile) for tx in range(0, wm, tile)]
+    if workers <= 1 or len(tiles) < 2:
+        for ty, tx in tiles:
+            one_tile(ty, tx)
+    else:
+        with ThreadPoolExecutor(min(workers, len(tiles))) as pool:
+            list(pool.map(lambda t: one_tile(*t), tiles))  # each tile writes its own window
     return out, covered
 
 
@@ -404,7 +417,7 @@ _SORT_CHUNK = 16_384
 """Values per sample row sorted at a time by `_order_statistics` (the rows then stay in cache)."""
 
 
-@lru_cache(maxsize=None)
+@cache
 def _sorting_network(n: int) -> tuple[tuple[int, int], ...]:
     """Compare-exchange pairs (i < j: min to i) that sort n values: Batcher's odd-even merge
     sort for the next power of two, without the pairs that reach past n (those entries would

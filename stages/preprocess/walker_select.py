@@ -55,7 +55,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from stages.preprocess.pixels import apply_homography
 from stages.preprocess.types import Blob, CameraMotion, WalkerTrack
@@ -243,6 +242,10 @@ class MoverTracker:
                     if d <= cfg.gate_heights or _overlap_fraction(o.bbox, boxes[i]) > 0.5 and size < np.log(2.5):
                         # A young track yields to an established one on a near tie.
                         cost[i, j] = d + 0.5 * size + (0.15 if len(t.observations) < 5 else 0.0)
+            # Imported here, not at the top: stages.preprocess.core imports scipy.optimize
+            # (0.3-0.8 s) beside the registration instead of on the stage's clock.
+            from scipy.optimize import linear_sum_assignment
+
             rows, cols = linear_sum_assignment(cost)
             for i, j in zip(rows, cols):
                 if cost[i, j] < _INVALID:
