@@ -14,6 +14,8 @@ def test_same_values_as_numpy():
             x = np.round(x, 1)  # ties
         if trial % 7 == 0:
             x = x.astype(np.float32)
+        if trial % 5 == 0 and n % 4 == 0:
+            x = x.reshape(4, -1)  # flattened, as numpy's axis=None
         assert median(x) == np.median(x)
         for q in (0.0, 12.5, 30.0, 50.0, 99.0, 100.0):
             assert percentile(x, q) == np.percentile(x, q), (n, q)

@@ -1,4 +1,4 @@
-"""np.median and np.percentile (its default 'linear' method) of a 1-D float array, the same
+"""np.median and np.percentile (its default 'linear' method, axis=None) of a float array, the same
 values without numpy's per-call overhead.
 
 np.median and np.percentile cost 50-150 µs a call whatever the size (argument handling,
@@ -14,7 +14,9 @@ import numpy as np
 
 
 def median(x: np.ndarray) -> float:
-    """np.median(x) of a 1-D float array (NaN when empty, without numpy's warning)."""
+    """np.median(x) of a float array, flattened as numpy's default axis=None does (NaN when
+    empty, without numpy's warning)."""
+    x = np.ravel(x)
     n = len(x)
     if n == 0:
         return float("nan")
@@ -29,7 +31,8 @@ def median(x: np.ndarray) -> float:
 
 
 def percentile(x: np.ndarray, q: float) -> float:
-    """np.percentile(x, q) (method 'linear') of a non-empty 1-D float array, q in [0, 100]."""
+    """np.percentile(x, q) (method 'linear') of a non-empty float array, flattened, q in [0, 100]."""
+    x = np.ravel(x)
     n = len(x)
     virtual = (n - 1) * (q / 100)
     if virtual >= n - 1:
