@@ -176,17 +176,34 @@ def pursue_walker(
     pursuit = HeadTorsoPursuit(track, cfg.pursuit)
     n = len(track.present)
     areas = np.zeros(n, np.int64)
-    for k, (frame, movers) in enumerate(zip(frames, mover_masks, strict=True)):
-        if track.present[k]:
-            mine = solid_silhouette(walker_mask(movers, blobs(movers, k), track, k),
-                                    cfg.walker.solid_close_frac, cfg.walker.solid_hole_frac)
-        else:
-            mine = np.zeros_like(movers)
+
+    def mask_of(k: int, movers: np.ndarray) -> np.ndarray:
+        if not track.present[k]:
+            return np.zeros_like(movers)
+        return solid_silhouette(walker_mask(movers, blobs(movers, k), track, k),
+                                cfg.walker.solid_close_frac, cfg.walker.solid_hole_frac)
+
+    # The pursuit is sequential; the walker's masks are not: a worker computes them a few
+    # frames ahead (OpenCV releases the GIL), and the pursuit takes them in order.
+    ahead = 4
+    pending: deque = deque()
+
+    def take_one() -> None:
+        k, frame, future = pending.popleft()
+        mine = future.result()
         areas[k] = np.count_nonzero(mine)
         write_mask(mine)
         pursuit.update(k, frame, mine)
         if progress is not None:
             progress(k + 1, n)
+
+    with ThreadPoolExecutor(1) as pool:
+        for k, (frame, movers) in enumerate(zip(frames, mover_masks, strict=True)):
+            pending.append((k, frame, pool.submit(mask_of, k, movers)))
+            if len(pending) >= ahead:
+                take_one()
+        while pending:
+            take_one()
     return pursuit.result(), areas
 
 
