@@ -14,9 +14,10 @@ residuals).
 
 Modules: `config` (TrackConfig), `parts` (sample points, part shapes), `manipulator` (planar FK,
 Jacobian eq. 14, chain-plane homographies eq. 16), `images` (blur levels, signed distance,
-bilinear sampling), `raster` (the model's silhouette), `search` (pose hypotheses before the
-refinement), `shape` (the walker's own part widths), `solver` (robust GN step, limits),
-`anchors` (eq. 10), `core` (the pure pipeline), `usd` (the stage's USD edge).
+bilinear sampling), `kernel` (the per-iteration point arithmetic, structure of arrays), `raster`
+(the model's silhouette), `search` (pose hypotheses before the refinement), `shape` (the
+walker's own part widths), `solver` (robust GN step, limits), `anchors` (eq. 10), `core` (the
+pure pipeline), `usd` (the stage's USD edge).
 """
 
 from __future__ import annotations

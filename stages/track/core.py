@@ -55,6 +55,7 @@ from scipy.spatial import cKDTree
 
 from schemas.body import Body
 from schemas.gait import GaitPrior
+from stages.track import kernel
 from stages.track.anchors import search_anchors, silhouette_patch
 from stages.track.config import TrackConfig
 from stages.track.images import FrameMaps, crop_box, frame_maps, mask_box, sample
@@ -62,12 +63,8 @@ from stages.track.manipulator import (
     N_PARAMS,
     ChainPose,
     chain_pose,
-    chain_rule,
     image_points,
     planar_chain,
-    plane_jacobian,
-    plane_jacobian_columns,
-    plane_points,
     project,
 )
 from stages.track.parts import (
@@ -292,8 +289,7 @@ class Templates:
 
 
 def _visibility(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x_int: np.ndarray, x_out: np.ndarray,
-                margin_px: float, pose: ChainPose | None = None, h_inv: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray]:
+                margin_px: float) -> tuple[np.ndarray, np.ndarray]:
     """(visible interior points (S_i,), outline points on the union silhouette (S_o,)).
 
     An interior point is hidden when it lies within `margin_px` of (or inside) a nearer part;
@@ -301,77 +297,32 @@ def _visibility(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, x_int: np
     A point is tested only against the parts whose image bounding box (plus a margin that covers
     the distance's metre-to-pixel conversion at any zoom) holds it: the same answer as testing
     every point against every part, for a fraction of the work. All (point, part) pairs go
-    through one vectorised signed-distance evaluation. `pose` (chain_pose of q) and `h_inv`
-    (the inverses of h_parts) may be passed when the caller has them.
+    through one vectorised signed-distance evaluation (kernel.visibility).
     """
-    pose = chain_pose(q, model.body) if pose is None else pose
-    h_inv = np.linalg.inv(h_parts) if h_inv is None else h_inv
-    part_i, part_o = model.interior.part, model.outline.part
-    pad = 3.0 * margin_px + 2.0
-    # Outline points run part by part (parts.outline_samples): each part's box in one reduction.
-    starts = np.searchsorted(part_o, np.arange(12))
-    lo = np.minimum.reduceat(x_out, starts, axis=0) - pad  # (12, 2)
-    hi = np.maximum.reduceat(x_out, starts, axis=0) + pad
-
-    def pairs(x: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        px, py = x[:, 0:1], x[:, 1:2]
-        inside = (px >= lo[:, 0]) & (px <= hi[:, 0]) & (py >= lo[:, 1]) & (py <= hi[:, 1]) & allowed
-        pt, pj = np.nonzero(inside)
-        if not len(pt):
-            return pt, pj, np.zeros(0)
-        hi_ = h_inv[pj]
-        xp = x[pt]
-        ph = hi_[:, :, 0] * xp[:, 0:1] + hi_[:, :, 1] * xp[:, 1:2] + hi_[:, :, 2]
-        rel = ph[:, :2] / ph[:, 2:3] - pose.joints[pj]
-        c, s = pose.cos[pj], pose.sin[pj]
-        local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
-        return pt, pj, part_signed_distance(model.shape, local[None], pj)[0] * model.px_per_m
-
-    nearer = model.part_rank[None, :] > model.part_rank[part_i][:, None] + 1e-9  # (S_i, 12)
-    pt, _, sd = pairs(x_int, nearer)
-    vis = np.ones(len(x_int), dtype=bool)
-    vis[pt[sd < margin_px]] = False
-    other = part_o[:, None] != np.arange(12)[None, :]
-    pt, _, sd = pairs(x_out, other)
-    boundary = np.ones(len(x_out), dtype=bool)
-    boundary[pt[sd < -0.25]] = False
-    return vis, boundary
+    return _FrameGeometry(model, h_parts).visibility(chain_pose(q, model.body), x_int.T, x_out.T, margin_px)
 
 
-def _outline_normals(model: TrackModel, pose: ChainPose, sel: np.ndarray, dxdp: np.ndarray) -> np.ndarray:
-    """(S, 2) outward image normals of outline points `sel` with ∂x/∂P `dxdp` (S, 2, 2).
+class _FrameGeometry:
+    """One frame's constants for the point kernels: the model's point sets under this frame's
+    homographies, their inverses, and the visibility's tables."""
 
-    The part-local normal carried through the part's rotation and the plane's homography
-    Jacobian (a first-order push of the point along its normal).
-    """
-    part = model.outline.part[sel]
-    c, s = pose.cos[part], pose.sin[part]
-    nl = model.outline.normal[sel]
-    n_plane = np.stack([c * nl[:, 0] - s * nl[:, 1], s * nl[:, 0] + c * nl[:, 1]], axis=1)
-    n = dxdp[:, :, 0] * n_plane[:, 0:1] + dxdp[:, :, 1] * n_plane[:, 1:2]
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    return n
+    def __init__(self, model: TrackModel, h_parts: np.ndarray):
+        h_t = kernel.transposed_homographies(h_parts)
+        self.h_inv_t = kernel.transposed_homographies(np.linalg.inv(h_parts))
+        self.outline = kernel.PointSet.of(model.outline.points, model.outline.part, h_t, model.outline.normal)
+        self.interior = kernel.PointSet.of(model.interior.points, model.interior.part, h_t)
+        self.table = kernel.shape_table(model.shape)
+        self.px_per_m = model.px_per_m
+        part_i, part_o = model.interior.part, model.outline.part
+        # Outline points run part by part (parts.outline_samples): each part's box in one reduction.
+        self.starts = np.searchsorted(part_o, np.arange(12))
+        self.nearer = model.part_rank[None, :] > model.part_rank[part_i][:, None] + 1e-9  # (S_i, 12)
+        self.other = part_o[:, None] != np.arange(12)[None, :]
 
-
-def _outline_geometry(model: TrackModel, q: np.ndarray, h_parts: np.ndarray, sel: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixels (S, 2), ∂x/∂q (S, 2, 14) and outward image normals (S, 2) of outline points `sel`."""
-    pose = chain_pose(q, model.body)
-    local, part = model.outline.points[sel], model.outline.part[sel]
-    p, joints, _ = plane_points(q, model.body, local, part, pose)
-    x, dxdp = project(h_parts[part], p)
-    jac = chain_rule(dxdp, plane_jacobian(p, joints, part))
-    return x, jac, _outline_normals(model, pose, sel, dxdp)
-
-
-def _project_rows(grad: np.ndarray, jac: np.ndarray) -> np.ndarray:
-    """(S, K) rows gᵀ · ∂x/∂q for image-space vectors grad (S, 2) and Jacobians jac (S, 2, K).
-
-    Column-major, as the rows have always been laid out: the normal equations' matrix product
-    sums in an order that depends on the layout, and the same layout keeps captures
-    byte-identical across this change.
-    """
-    return np.asfortranarray(grad[:, 0:1] * jac[:, 0] + grad[:, 1:2] * jac[:, 1])
+    def visibility(self, pose: ChainPose, x_int: np.ndarray, x_out: np.ndarray, margin_px: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        return kernel.visibility(pose, self.h_inv_t, self.table, self.px_per_m, x_int, x_out, self.starts,
+                                 self.nearer, self.other, margin_px)
 
 
 def track_frame(
@@ -394,9 +345,9 @@ def track_frame(
     level, first pass): the limb search, once the torso and root sit where the mask is.
 
     The work is thousands of small array operations (a few thousand points, 14 parameters), so
-    everything that does not change within a loop is taken out of it: the chain pose once per
-    q, per-point homographies and their inverses once per frame, each chain stage's point
-    subsets once per stage, and only the active parameters' Jacobian columns.
+    what does not change within a loop is taken out of it (the chain pose once per q, the
+    frame's per-point homographies once, each chain stage's point subsets once per stage, only
+    the active parameters' Jacobian columns), and the points are rows of arrays (kernel).
     """
     q = np.array(q0, dtype=np.float64)
     body = model.body
@@ -405,9 +356,7 @@ def track_frame(
     w_int = math.sqrt(cfg.brightness_weight)
     smooth = math.radians(cfg.smooth_sigma_deg)
     part_i, part_o = model.interior.part, model.outline.part
-    chain_i, chain_o = PART_CHAIN[part_i], PART_CHAIN[part_o]
-    h_inv = np.linalg.inv(h_parts)
-    h_o, h_i = h_parts[part_o], h_parts[part_i]
+    geo = _FrameGeometry(model, h_parts)
     use_int = templates is not None and templates.valid.any() and cfg.brightness_weight > 0
     use_sil = maps.sdf is not None and cfg.silhouette_weight > 0
     has_contour = use_sil and len(maps.contour) > 0
@@ -420,21 +369,24 @@ def track_frame(
                 # union silhouette) changes slowly with the pose: once per chain stage, after the
                 # previous chains moved.
                 pose = chain_pose(q, body)
-                x_out, _ = project(h_o, plane_points(q, body, model.outline.points, part_o, pose)[0])
-                x_int0, _ = project(h_i, plane_points(q, body, model.interior.points, part_i, pose)[0])
-                vis, boundary = _visibility(model, q, h_parts, x_int0, x_out, cfg.occlusion_margin_px, pose, h_inv)
+                x_out, _ = kernel.project(geo.outline.h, kernel.plane(pose, geo.outline), derivative=False)
+                x_int0, _ = kernel.project(geo.interior.h, kernel.plane(pose, geo.interior), derivative=False)
+                vis, boundary = geo.visibility(pose, x_int0, x_out, cfg.occlusion_margin_px)
                 cand = np.flatnonzero(boundary)
                 pairing = has_contour and len(cand) > 0
                 idx = np.flatnonzero(active)
-                sel_i = np.isin(chain_i, chains)
-                act_o = np.flatnonzero(np.isin(chain_o, chains))  # the outline points that move
+                cols = kernel.Columns.of(idx)
+                in_chain = np.isin(PART_CHAIN, chains)
+                act_o = np.flatnonzero(in_chain[part_o])  # the outline points that move
                 pos_o = np.full(len(part_o), -1)
                 pos_o[act_o] = np.arange(len(act_o))
-                on_bnd = boundary[act_o]
-                loc_a, part_a, h_a = model.outline.points[act_o], part_o[act_o], h_o[act_o]
-                m_int = sel_i & vis & templates.valid if use_int else None
+                on_bnd = np.flatnonzero(boundary[act_o])
+                o_act = geo.outline.subset(act_o)
+                anc_o = cols.ancestors(o_act.part)
+                m_int = in_chain[part_i] & vis & templates.valid if use_int else None
                 if use_int:
-                    loc_m, part_m, h_m = model.interior.points[m_int], part_i[m_int], h_i[m_int]
+                    i_act = geo.interior.subset(m_int)
+                    anc_i = cols.ancestors(i_act.part)
                     tmpl = templates.value[level, m_int]
                 moves_all = bool(active[2])  # the torso angle (and the root) carry every chain
                 joints_p = idx[idx >= 2]
@@ -444,45 +396,46 @@ def track_frame(
                     pose = chain_pose(q, body)
                     if moves_all:
                         # Every outline point moves: project them all once, the active ones are a subset.
-                        p_all = plane_points(q, body, model.outline.points, part_o, pose)[0]
-                        x_out, d_all = project(h_o, p_all)
-                        p_act, x_act, d_act = p_all[act_o], x_out[act_o], d_all[act_o]
+                        p_all = kernel.plane(pose, geo.outline)
+                        x_out, d_all = kernel.project(geo.outline.h, p_all)
+                        p_act, x_act, d_act = p_all[:, act_o], x_out[:, act_o], d_all[:, :, act_o]
                     else:
-                        p_act = plane_points(q, body, loc_a, part_a, pose)[0]
-                        x_act, d_act = project(h_a, p_act)
-                        x_out[act_o] = x_act
-                    j_act = chain_rule(d_act, plane_jacobian_columns(p_act, pose.joints, part_a, idx))
+                        p_act = kernel.plane(pose, o_act)
+                        x_act, d_act = kernel.project(o_act.h, p_act)
+                        x_out[:, act_o] = x_act
+                    j_act = kernel.jacobian(p_act, d_act, pose, cols, anc_o)
                     if pairing:
                         # Correspondences (mask contour → nearest silhouette outline point),
                         # renewed every iteration (ICP), point-to-line residuals. The other
                         # chains' outline points move only when the torso does (they hang on it).
-                        dist, nn = cKDTree(x_out[cand]).query(maps.contour)
+                        dist, nn = cKDTree(x_out[:, cand].T).query(maps.contour)
                         s_idx = cand[nn]
                         pair = (dist <= cfg.max_contour_px) & (pos_o[s_idx] >= 0)
                     if use_int and m_int.any():
-                        p_i = plane_points(q, body, loc_m, part_m, pose)[0]
-                        x_i, d_i = project(h_m, p_i)
-                        j_i = chain_rule(d_i, plane_jacobian_columns(p_i, pose.joints, part_m, idx))
-                        v, ok = sample(inten, x_i, maps.origin)
+                        p_i = kernel.plane(pose, i_act)
+                        x_i, d_i = kernel.project(i_act.h, p_i)
+                        j_i = kernel.jacobian(p_i, d_i, pose, cols, anc_i)
+                        v, ok = sample(inten, x_i.T, maps.origin)
                         r = v[0] - tmpl
                         if sigma_i is None:
                             sigma_i = robust_scale(r[ok], 0.02)
                         r = r / sigma_i
-                        jac = _project_rows(v[1:].T, j_i) / sigma_i
+                        jac = kernel.rows(v[1:], j_i) / sigma_i
                         wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c) * ok
                         ne.add(w_int * jac, w_int * r, wt)
                     if use_sil:
-                        if on_bnd.any():
-                            v, ok = sample(maps.sdf, x_act[on_bnd], maps.origin)
+                        if len(on_bnd):
+                            v, ok = sample(maps.sdf, np.take(x_act, on_bnd, axis=1).T, maps.origin)
                             r = v[0] / sigma_s
-                            jac = _project_rows(v[1:].T, j_act[on_bnd]) / sigma_s
+                            jac = kernel.rows(v[1:], np.take(j_act, on_bnd, axis=2)) / sigma_s
                             wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c) * ok
                             ne.add(w_sil * jac, w_sil * r, wt)
                         if pairing and pair.any():
                             s_k = pos_o[s_idx[pair]]
-                            nrm = _outline_normals(model, pose, act_o[s_k], d_act[s_k])
-                            r = np.sum(nrm * (x_act[s_k] - maps.contour[pair]), axis=1) / sigma_s
-                            jac = _project_rows(nrm, j_act[s_k]) / sigma_s
+                            nrm = kernel.normals(pose, o_act.subset(s_k), np.take(d_act, s_k, axis=2))
+                            tgt = maps.contour[pair]
+                            r = (nrm[0] * (x_act[0, s_k] - tgt[:, 0]) + nrm[1] * (x_act[1, s_k] - tgt[:, 1])) / sigma_s
+                            jac = kernel.rows(nrm, np.take(j_act, s_k, axis=2)) / sigma_s
                             wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c)
                             ne.add(w_sil * jac, w_sil * r, wt)
                     # Priors on the active parameters (paper eq. 3: the stochastic posture model).

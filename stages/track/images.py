@@ -140,9 +140,11 @@ def sample(maps: np.ndarray, x: np.ndarray, origin: tuple[int, int]) -> tuple[np
     ax, ay = fx - ix, fy - iy
     flat = maps.reshape(c, -1)
     i00 = iy * w + ix
-    v = (flat[:, i00] * ((1 - ax) * (1 - ay)) + flat[:, i00 + 1] * (ax * (1 - ay))
-         + flat[:, i00 + w] * ((1 - ax) * ay) + flat[:, i00 + w + 1] * (ax * ay))
-    return v.astype(np.float64), valid
+    bx, by = 1 - ax, 1 - ay
+    # np.take: the same gathers as fancy indexing, a few times faster on (C, h·w) maps.
+    v = (np.take(flat, i00, axis=1) * (bx * by) + np.take(flat, i00 + 1, axis=1) * (ax * by)
+         + np.take(flat, i00 + w, axis=1) * (bx * ay) + np.take(flat, i00 + w + 1, axis=1) * (ax * ay))
+    return v.astype(np.float64, copy=False), valid
 
 
 __all__ = ["FrameMaps", "contour_pixels", "crop_box", "frame_maps", "level_sigma", "mask_box", "sample", "signed_distance"]

@@ -177,36 +177,19 @@ def project(h: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x, d
 
 
-def plane_jacobian_columns(p: np.ndarray, joints: np.ndarray, part: np.ndarray, params: np.ndarray) -> np.ndarray:
-    """(S, 2, K) the columns `params` (K,) of `plane_jacobian(p, joints, part)`, the same values."""
-    params = np.asarray(params)
-    jac = np.zeros((len(p), 2, len(params)))
-    jac[:, 0, params == 0] = 1.0
-    jac[:, 1, params == 1] = 1.0
-    at = np.flatnonzero(params >= 2)
-    if len(at):
-        js = params[at] - 2
-        lever = p[:, None, :] - joints[js][None, :, :]  # (S, K_j, 2)
-        anc = ANCESTORS[part][:, js]
-        jac[:, 0, at] = -lever[..., 1] * anc
-        jac[:, 1, at] = lever[..., 0] * anc
-    return jac
-
-
 def chain_rule(dxdp: np.ndarray, jac_p: np.ndarray) -> np.ndarray:
     """(S, 2, K) ∂x/∂q = ∂x/∂P (S, 2, 2) · ∂P/∂q (S, 2, K), written out (two products per entry)."""
     return dxdp[:, :, 0:1] * jac_p[:, None, 0, :] + dxdp[:, :, 1:2] * jac_p[:, None, 1, :]
 
 
 def image_points(
-    q: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray, h_parts: np.ndarray, jacobian: bool = True,
-    pose: ChainPose | None = None,
+    q: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray, h_parts: np.ndarray, jacobian: bool = True
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Pixels (S, 2) of part-local points and, with `jacobian`, ∂x/∂q (S, 2, 14) (eqs. 13–16).
 
     `h_parts` is (12, 3, 3): the homography of each part's chain plane in this frame.
     """
-    p, joints, _ = plane_points(q, body, local, part, pose)
+    p, joints, _ = plane_points(q, body, local, part)
     x, dxdp = project(h_parts[part], p)
     if not jacobian:
         return x, None
@@ -241,9 +224,9 @@ def image_points_batch(qs: np.ndarray, body: Body, local: np.ndarray, part: np.n
     lx, ly = local[:, 0], local[:, 1]
     px = joints[:, part, 0] + c * lx - s * ly
     py = joints[:, part, 1] + s * lx + c * ly
-    h = h_parts[part]  # (S, 3, 3)
-    hx = h[None, :, :, 0] * px[..., None] + h[None, :, :, 1] * py[..., None] + h[None, :, :, 2]
-    return hx[..., :2] / hx[..., 2:3]
+    h = np.take(np.moveaxis(h_parts, 0, -1), part, axis=2)  # (3, 3, S): each entry's row contiguous
+    w = h[2, 0] * px + h[2, 1] * py + h[2, 2]
+    return np.stack([(h[0, 0] * px + h[0, 1] * py + h[0, 2]) / w, (h[1, 0] * px + h[1, 1] * py + h[1, 2]) / w], axis=-1)
 
 
 def plane_from_image(h: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -268,7 +251,6 @@ __all__ = [
     "planar_chain_batch",
     "plane_from_image",
     "plane_jacobian",
-    "plane_jacobian_columns",
     "plane_points",
     "project",
 ]
