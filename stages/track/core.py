@@ -425,17 +425,17 @@ def track_frame(
                         ne.add(w_int * jac, w_int * r, wt)
                     if use_sil:
                         if len(on_bnd):
-                            v, ok = sample(maps.sdf, np.take(x_act, on_bnd, axis=1).T, maps.origin)
+                            v, ok = sample(maps.sdf, x_act.take(on_bnd, axis=1).T, maps.origin)
                             r = v[0] / sigma_s
-                            jac = kernel.rows(v[1:], np.take(j_act, on_bnd, axis=2)) / sigma_s
+                            jac = kernel.rows(v[1:], j_act.take(on_bnd, axis=2)) / sigma_s
                             wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c) * ok
                             ne.add(w_sil * jac, w_sil * r, wt)
                         if pairing and pair.any():
                             s_k = pos_o[s_idx[pair]]
-                            nrm = kernel.normals(pose, o_act.subset(s_k), np.take(d_act, s_k, axis=2))
+                            nrm = kernel.normals(pose, o_act.subset(s_k), d_act.take(s_k, axis=2))
                             tgt = maps.contour[pair]
                             r = (nrm[0] * (x_act[0, s_k] - tgt[:, 0]) + nrm[1] * (x_act[1, s_k] - tgt[:, 1])) / sigma_s
-                            jac = kernel.rows(nrm, np.take(j_act, s_k, axis=2)) / sigma_s
+                            jac = kernel.rows(nrm, j_act.take(s_k, axis=2)) / sigma_s
                             wt = robust_weights(r, cfg.robust, cfg.huber_k, cfg.tukey_c)
                             ne.add(w_sil * jac, w_sil * r, wt)
                     # Priors on the active parameters (paper eq. 3: the stochastic posture model).

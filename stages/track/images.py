@@ -141,9 +141,9 @@ def sample(maps: np.ndarray, x: np.ndarray, origin: tuple[int, int]) -> tuple[np
     flat = maps.reshape(c, -1)
     i00 = iy * w + ix
     bx, by = 1 - ax, 1 - ay
-    # np.take: the same gathers as fancy indexing, a few times faster on (C, h·w) maps.
-    v = (np.take(flat, i00, axis=1) * (bx * by) + np.take(flat, i00 + 1, axis=1) * (ax * by)
-         + np.take(flat, i00 + w, axis=1) * (bx * ay) + np.take(flat, i00 + w + 1, axis=1) * (ax * ay))
+    # take: the same gathers as fancy indexing, a few times faster on (C, h·w) maps.
+    v = (flat.take(i00, axis=1) * (bx * by) + flat.take(i00 + 1, axis=1) * (ax * by)
+         + flat.take(i00 + w, axis=1) * (bx * ay) + flat.take(i00 + w + 1, axis=1) * (ax * ay))
     return v.astype(np.float64, copy=False), valid
 
 

@@ -46,14 +46,14 @@ class PointSet:
         nx = ny = None
         if normal is not None:
             nx, ny = np.ascontiguousarray(normal[:, 0]), np.ascontiguousarray(normal[:, 1])
-        return PointSet(lx, ly, part, np.take(h_t, part, axis=2), nx, ny)
+        return PointSet(lx, ly, part, h_t.take(part, axis=2), nx, ny)
 
     def subset(self, sel: np.ndarray) -> PointSet:
         """The points `sel` (indices or a bool mask)."""
         sel = np.flatnonzero(sel) if sel.dtype == bool else sel
         nx = None if self.nx is None else self.nx[sel]
         ny = None if self.ny is None else self.ny[sel]
-        return PointSet(self.lx[sel], self.ly[sel], self.part[sel], np.take(self.h, sel, axis=2), nx, ny)
+        return PointSet(self.lx[sel], self.ly[sel], self.part[sel], self.h.take(sel, axis=2), nx, ny)
 
 
 def transposed_homographies(h_parts: np.ndarray) -> np.ndarray:
@@ -63,8 +63,8 @@ def transposed_homographies(h_parts: np.ndarray) -> np.ndarray:
 
 def plane(pose: ChainPose, pts: PointSet) -> np.ndarray:
     """(2, S) plane positions (manipulator.plane_points)."""
-    c, s = np.take(pose.cos, pts.part), np.take(pose.sin, pts.part)
-    jx, jy = np.take(pose.joints[:, 0], pts.part), np.take(pose.joints[:, 1], pts.part)
+    c, s = pose.cos.take(pts.part), pose.sin.take(pts.part)
+    jx, jy = pose.joints[:, 0].take(pts.part), pose.joints[:, 1].take(pts.part)
     return np.stack([jx + (c * pts.lx - s * pts.ly), jy + (s * pts.lx + c * pts.ly)])
 
 
@@ -96,7 +96,7 @@ class Columns:
 
     def ancestors(self, part: np.ndarray) -> np.ndarray:
         """(K_j, S) whether each joint column moves each point (of parts `part`)."""
-        return np.take(ANCESTORS.T[self.joints], part, axis=1)
+        return ANCESTORS.T[self.joints].take(part, axis=1)
 
 
 def jacobian(p: np.ndarray, dxdp: np.ndarray, pose: ChainPose, cols: Columns, anc: np.ndarray) -> np.ndarray:
@@ -131,7 +131,7 @@ def normals(pose: ChainPose, pts: PointSet, dxdp: np.ndarray) -> np.ndarray:
     The part-local normal carried through the part's rotation and the plane's homography
     Jacobian (a first-order push of the point along its normal).
     """
-    c, s = np.take(pose.cos, pts.part), np.take(pose.sin, pts.part)
+    c, s = pose.cos.take(pts.part), pose.sin.take(pts.part)
     n0 = c * pts.nx - s * pts.ny
     n1 = s * pts.nx + c * pts.ny
     n = dxdp[:, 0] * n0 + dxdp[:, 1] * n1
@@ -146,7 +146,7 @@ def shape_table(shape) -> np.ndarray:
 
 def part_distance(table: np.ndarray, lx: np.ndarray, ly: np.ndarray, part: np.ndarray) -> np.ndarray:
     """(P,) parts.part_signed_distance of joint-local points (lx, ly) (P,) to parts `part` (P,)."""
-    sx, sy, dx, dy, length, a0, a1, c0, c1 = np.take(table, part, axis=1)
+    sx, sy, dx, dy, length, a0, a1, c0, c1 = table.take(part, axis=1)
     rx, ry = lx - sx, ly - sy
     t = rx * dx + ry * dy
     r = rx * dy - ry * dx
@@ -177,12 +177,12 @@ def visibility(pose: ChainPose, h_inv_t: np.ndarray, table: np.ndarray, px_per_m
         pt, pj = np.nonzero(inside)
         if not len(pt):
             return pt, np.zeros(0)
-        hh = np.take(h_inv_t, pj, axis=2)
-        xp, yp = np.take(x[0], pt), np.take(x[1], pt)
+        hh = h_inv_t.take(pj, axis=2)
+        xp, yp = x[0].take(pt), x[1].take(pt)
         ph = hh[:, 0] * xp + hh[:, 1] * yp + hh[:, 2]
-        rx = ph[0] / ph[2] - np.take(pose.joints[:, 0], pj)
-        ry = ph[1] / ph[2] - np.take(pose.joints[:, 1], pj)
-        c, s = np.take(pose.cos, pj), np.take(pose.sin, pj)
+        rx = ph[0] / ph[2] - pose.joints[:, 0].take(pj)
+        ry = ph[1] / ph[2] - pose.joints[:, 1].take(pj)
+        c, s = pose.cos.take(pj), pose.sin.take(pj)
         return pt, part_distance(table, c * rx + s * ry, -s * rx + c * ry, pj) * px_per_m
 
     pt, sd = pairs(x_int, nearer)

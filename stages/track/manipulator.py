@@ -224,7 +224,7 @@ def image_points_batch(qs: np.ndarray, body: Body, local: np.ndarray, part: np.n
     lx, ly = local[:, 0], local[:, 1]
     px = joints[:, part, 0] + c * lx - s * ly
     py = joints[:, part, 1] + s * lx + c * ly
-    h = np.take(np.moveaxis(h_parts, 0, -1), part, axis=2)  # (3, 3, S): each entry's row contiguous
+    h = np.moveaxis(h_parts, 0, -1).take(part, axis=2)  # (3, 3, S): each entry's row contiguous
     w = h[2, 0] * px + h[2, 1] * py + h[2, 2]
     return np.stack([(h[0, 0] * px + h[0, 1] * py + h[0, 2]) / w, (h[1, 0] * px + h[1, 1] * py + h[1, 2]) / w], axis=-1)
 

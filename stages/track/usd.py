@@ -36,7 +36,6 @@ from pipeline.usd import prims
 from pipeline.usd.camera import read_shot_camera
 from pipeline.usd.shot_info import author_gait, read_gait
 from pipeline.usd.walker import (
-    author_part_widths,
     author_walker_animation,
     read_motion,
     root_track_world,
@@ -160,9 +159,8 @@ def track_quality(result: TrackResult) -> float:
 def author_track_layer(stage: Usd.Stage, inputs: TrackStageInputs, result: TrackResult, start_frame: int = 0) -> None:
     """Author the tracked animation, anchors, fit quality and per-frame residuals."""
     motion = tracked_motion(inputs, result)
-    author_walker_animation(stage, motion, inputs.core.body, start_frame)
-    if np.any(result.width_scales != 1.0):
-        author_part_widths(stage, inputs.core.body, motion, result.width_scales, start_frame)
+    # The measured widths go with the animation: the extent (every vertex at every frame) once.
+    author_walker_animation(stage, motion, inputs.core.body, start_frame, width_scales=result.width_scales)
     author_gait(
         stage,
         anchors=[start_frame + a for a in result.anchors],
