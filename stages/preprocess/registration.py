@@ -718,13 +718,14 @@ def _adjust_keyframes(reg: _Registrar) -> dict[int, np.ndarray]:
     second keyframe's pixels on a 4×4 grid of its overlap, times the pair's overlap fraction.
     Returns {keyframe: new pose}.
     """
-    from scipy.optimize import least_squares
-    from scipy.sparse import lil_matrix
-
     cfg = reg.cfg
     kfs = sorted(reg.keyframes, key=lambda q: q.frame)
     if len(kfs) < 3:
         return {}
+    # Imported only when needed (a static shot never needs it).
+    from scipy.optimize import least_squares
+    from scipy.sparse import lil_matrix
+
     w, h = reg.w, reg.h
     gx, gy = np.meshgrid(np.linspace(0.1, 0.9, 4) * (w - 1), np.linspace(0.1, 0.9, 4) * (h - 1))
     grid = np.stack([gx.ravel(), gy.ravel()], axis=1)
