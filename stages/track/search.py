@@ -34,7 +34,7 @@ import numpy as np
 from stages.track.images import sample
 from stages.track.manipulator import image_points_batch
 from stages.track.parts import PART_CHAIN
-from stages.track.raster import iou, part_coverage, rasterise
+from stages.track.raster import iou, outline_points, part_coverage, rasterise
 
 
 def phase_search(model, q: np.ndarray, dev: np.ndarray, thetas: np.ndarray, penalty: np.ndarray,
@@ -48,10 +48,11 @@ def phase_search(model, q: np.ndarray, dev: np.ndarray, thetas: np.ndarray, pena
         mask: (h, w) bool walker mask over the crop `box`.
     """
     best, best_score = 0, -math.inf
+    outline = outline_points(model, h_parts)
     for d in range(len(thetas)):
         qc = np.array(q, dtype=np.float64)
         qc[2:] = np.clip(thetas[d] + dev, model.lower[2:], model.upper[2:])
-        score = iou(rasterise(model, qc, h_parts, box, supersample=1), mask) - penalty[d]
+        score = iou(rasterise(model, qc, h_parts, box, supersample=1, outline=outline), mask) - penalty[d]
         if score > best_score:
             best, best_score = d, score
     return best
@@ -67,7 +68,8 @@ def limb_search(model, q: np.ndarray, mu: np.ndarray, mask: np.ndarray, box: tup
         cfg: TrackConfig (search_* fields).
     """
     q = np.array(q, dtype=np.float64)
-    coverage = part_coverage(model, q, h_parts, box, range(12))
+    outline = outline_points(model, h_parts)
+    coverage = part_coverage(model, q, h_parts, box, range(12), outline)
     prox = np.radians(np.asarray(cfg.search_proximal_deg, dtype=np.float64))
     mid = np.radians(np.asarray(cfg.search_middle_deg, dtype=np.float64))
     grid = np.stack(np.meshgrid(prox, mid, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -83,20 +85,32 @@ def limb_search(model, q: np.ndarray, mu: np.ndarray, mask: np.ndarray, box: tup
             gain = np.where(others, 0.0, np.where(mask, 1.0, -lam)).astype(np.float32)
             if cfg.search_blur_px > 0:
                 gain = cv2.GaussianBlur(gain, (0, 0), cfg.search_blur_px)
-            sel = np.isin(pts.part, cp)
+            sel = (PART_CHAIN == c)[pts.part]
+            local, part = pts.points[sel], pts.part[sel]
             j0, j1 = cp[0], cp[1]
             qs = np.repeat(q[None], len(grid), axis=0)
             qs[:, 2 + j0] += grid[:, 0]
             qs[:, 2 + j1] += grid[:, 1]
             qs[:, 2:] = np.clip(qs[:, 2:], model.lower[2:], model.upper[2:])
-            x = image_points_batch(qs, model.body, pts.points[sel], pts.part[sel], h_parts)
+            # The proximal part moves with the proximal angle only: its points are projected and
+            # sampled once per proximal angle (the grid rows with the first middle angle).
+            near = part == j0
+            value = np.empty((len(qs), len(part)))
+            inside = np.empty((len(qs), len(part)), dtype=bool)
+            x = image_points_batch(qs[::len(mid)], model.body, local[near], part[near], h_parts)
             v, ok = sample(gain[None], x.reshape(-1, 2), origin)
-            score = np.where(ok, v[0], -lam).reshape(len(qs), -1).sum(axis=1) * area
+            value[:, near] = np.repeat(v[0].reshape(len(prox), -1), len(mid), axis=0)
+            inside[:, near] = np.repeat(ok.reshape(len(prox), -1), len(mid), axis=0)
+            x = image_points_batch(qs, model.body, local[~near], part[~near], h_parts)
+            v, ok = sample(gain[None], x.reshape(-1, 2), origin)
+            value[:, ~near] = v[0].reshape(len(qs), -1)
+            inside[:, ~near] = ok.reshape(len(qs), -1)
+            score = np.where(inside, value, -lam).sum(axis=1) * area
             score -= cfg.search_prior_px * np.sum(((qs[:, 2 + cp] - mu[cp]) / sigma) ** 2, axis=1)
             best = int(np.argmax(score))
             if np.any(qs[best] != q):
                 q = qs[best]
-                coverage[cp] = part_coverage(model, q, h_parts, box, cp)
+                coverage[cp] = part_coverage(model, q, h_parts, box, cp, outline)
     return q
 
 
