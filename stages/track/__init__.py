@@ -22,11 +22,64 @@ pure pipeline), `usd` (the stage's USD edge).
 
 from __future__ import annotations
 
+import queue
+import threading
+from collections.abc import Iterable, Iterator
+
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
 STAGE_VERSION = 3
 """2: hypothesis search (local phase, limb grids) before the refinement; part widths measured
 on the mask and authored as the part meshes."""
+
+
+def _read_ahead(items: Iterable, depth: int = 8) -> Iterator:
+    """`items`, produced by a thread of their own at most `depth` ahead of the consumer.
+
+    The walker masks are a video: decoding them (FFmpeg, without the GIL) overlaps the
+    tracking on the other core instead of adding to it. Memory stays `depth` masks; an error
+    in the producer is raised here, and leaving early stops the producer.
+    """
+    out: queue.Queue = queue.Queue(depth)
+    stop = threading.Event()
+    end = object()
+
+    def put(entry) -> bool:
+        while not stop.is_set():
+            try:
+                out.put(entry, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        it = iter(items)
+        try:
+            for item in it:
+                if not put((item, None)):
+                    return
+            put((end, None))
+        except BaseException as err:  # noqa: BLE001 (any error: raised in the consumer's thread)
+            put((end, err))
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
+
+    thread = threading.Thread(target=produce, name="track-read-ahead", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item, err = out.get()
+            if err is not None:
+                raise err
+            if item is end:
+                return
+            yield item
+    finally:
+        stop.set()
+        thread.join()
 
 
 def run(ctx: StageContext) -> StageOutcome:
@@ -49,7 +102,7 @@ def run(ctx: StageContext) -> StageOutcome:
     mask_path = ctx.run_dir / WALKER_MASKS
     masks = None
     if mask_path.is_file():
-        masks = iter_stage_masks(mask_path, source.size)
+        masks = _read_ahead(iter_stage_masks(mask_path, source.size))
     else:
         warnings.append(f"no walker masks at {WALKER_MASKS}: tracking on brightness alone (it drifts)")
     bar = ctx.progress("track")
