@@ -318,11 +318,19 @@ class _FrameGeometry:
         self.starts = np.searchsorted(part_o, np.arange(12))
         self.nearer = model.part_rank[None, :] > model.part_rank[part_i][:, None] + 1e-9  # (S_i, 12)
         self.other = part_o[:, None] != np.arange(12)[None, :]
+        # Per chain stage: the interior and outline points of its chains (indices and point sets).
+        self.stage_points = []
+        for chains in model.stage_chains:
+            in_chain = np.isin(PART_CHAIN, chains)
+            sel_i, act_o = np.flatnonzero(in_chain[part_i]), np.flatnonzero(in_chain[part_o])
+            self.stage_points.append((sel_i, self.interior.subset(sel_i), self.nearer[sel_i],
+                                      act_o, self.outline.subset(act_o)))
 
-    def visibility(self, pose: ChainPose, x_int: np.ndarray, x_out: np.ndarray, margin_px: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
+    def visibility(self, pose: ChainPose, x_int: np.ndarray, x_out: np.ndarray, margin_px: float,
+                   nearer: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """kernel.visibility of interior points x_int (all, or those whose rows of `nearer` are given)."""
         return kernel.visibility(pose, self.h_inv_t, self.table, self.px_per_m, x_int, x_out, self.starts,
-                                 self.nearer, self.other, margin_px)
+                                 self.nearer if nearer is None else nearer, self.other, margin_px)
 
 
 def track_frame(
@@ -355,7 +363,7 @@ def track_frame(
     w_sil = math.sqrt(cfg.silhouette_weight)
     w_int = math.sqrt(cfg.brightness_weight)
     smooth = math.radians(cfg.smooth_sigma_deg)
-    part_i, part_o = model.interior.part, model.outline.part
+    part_o = model.outline.part
     geo = _FrameGeometry(model, h_parts)
     use_int = templates is not None and templates.valid.any() and cfg.brightness_weight > 0
     use_sil = maps.sdf is not None and cfg.silhouette_weight > 0
@@ -364,28 +372,32 @@ def track_frame(
         inten = maps.intensity[level]
         sigma_i = None
         for _ in range(cfg.outer_passes):
-            for active, chains in zip(model.stages, model.stage_chains):
+            for active, (sel_i, i_stage, nearer, act_o, o_act) in zip(model.stages, geo.stage_points):
                 # Visibility (which interior points are hidden, which outline points are on the
                 # union silhouette) changes slowly with the pose: once per chain stage, after the
-                # previous chains moved.
+                # previous chains moved. Only this stage's interior points are tested (the
+                # brightness rows are theirs); every outline point is (the contour pairs with
+                # any point of the union silhouette).
                 pose = chain_pose(q, body)
                 x_out, _ = kernel.project(geo.outline.h, kernel.plane(pose, geo.outline), derivative=False)
-                x_int0, _ = kernel.project(geo.interior.h, kernel.plane(pose, geo.interior), derivative=False)
-                vis, boundary = geo.visibility(pose, x_int0, x_out, cfg.occlusion_margin_px)
+                x_int0, tested = np.zeros((2, 0)), nearer[:0]
+                if use_int:
+                    x_int0, _ = kernel.project(i_stage.h, kernel.plane(pose, i_stage), derivative=False)
+                    tested = nearer
+                vis, boundary = geo.visibility(pose, x_int0, x_out, cfg.occlusion_margin_px, tested)
                 cand = np.flatnonzero(boundary)
                 pairing = has_contour and len(cand) > 0
                 idx = np.flatnonzero(active)
                 cols = kernel.Columns.of(idx)
-                in_chain = np.isin(PART_CHAIN, chains)
-                act_o = np.flatnonzero(in_chain[part_o])  # the outline points that move
+                # act_o: the outline points that move
                 pos_o = np.full(len(part_o), -1)
                 pos_o[act_o] = np.arange(len(act_o))
                 on_bnd = np.flatnonzero(boundary[act_o])
-                o_act = geo.outline.subset(act_o)
                 anc_o = cols.ancestors(o_act.part)
-                m_int = in_chain[part_i] & vis & templates.valid if use_int else None
                 if use_int:
-                    i_act = geo.interior.subset(m_int)
+                    seen = np.flatnonzero(vis & templates.valid[sel_i])
+                    m_int = sel_i[seen]
+                    i_act = i_stage.subset(seen)
                     anc_i = cols.ancestors(i_act.part)
                     tmpl = templates.value[level, m_int]
                 moves_all = bool(active[2])  # the torso angle (and the root) carry every chain
@@ -411,7 +423,7 @@ def track_frame(
                         dist, nn = cKDTree(x_out[:, cand].T).query(maps.contour)
                         s_idx = cand[nn]
                         pair = (dist <= cfg.max_contour_px) & (pos_o[s_idx] >= 0)
-                    if use_int and m_int.any():
+                    if use_int and len(m_int):
                         p_i = kernel.plane(pose, i_act)
                         x_i, d_i = kernel.project(i_act.h, p_i)
                         j_i = kernel.jacobian(p_i, d_i, pose, cols, anc_i)
