@@ -261,16 +261,19 @@ class _Direct:
         sigma = np.inf
         used = 0
         lo, hi_x, hi_y = 0.0, self.w - 1.001, self.h - 1.001
+        seen = _apply(np.linalg.inv(b), rect)  # the frame's corners under the estimate, in the reference
         for _ in range(iterations):
             parts = []
             for ki, kf in enumerate(keyframes):
                 y = _apply(b @ kf.to_reference, kf.pix)
                 ok = (y[:, 0] >= lo) & (y[:, 0] < hi_x) & (y[:, 1] >= lo) & (y[:, 1] < hi_y)
-                if np.count_nonzero(ok) < 50:
+                n_ok = np.count_nonzero(ok)
+                if n_ok < 50:
                     continue
-                y = y[ok]
+                t = kf.pix_values
+                if n_ok < len(ok):  # (a static or slow camera keeps them all: no copies)
+                    y, t = y[ok], t[ok]
                 smp = self.sample(stack, y)
-                t = kf.pix_values[ok]
                 e0 = smp[:, 0] - (1.0 + photometric[ki, 0]) * t - photometric[ki, 1]
                 parts.append((ki, y, smp, t, e0))
             if not parts:
@@ -330,8 +333,9 @@ class _Direct:
             b_new = _normalise(self.denorm @ step @ self.norm @ b)
             if not np.isfinite(b_new).all():
                 return None
-            move = float(np.max(np.linalg.norm(_apply(np.linalg.inv(b_new), rect) - _apply(np.linalg.inv(b), rect), axis=1)))
-            b = b_new
+            seen_new = _apply(np.linalg.inv(b_new), rect)
+            move = float(np.max(np.linalg.norm(seen_new - seen, axis=1)))
+            b, seen = b_new, seen_new
             if move < 5e-3:
                 break
         return b, float(sigma), used
