@@ -170,6 +170,12 @@ def run(ctx: StageContext) -> StageOutcome:
                         per_frame=per_frame, warnings=tuple(warnings), notes=(summary, *track.notes))
 
 
-SPEC = StageSpec("preprocess", STAGE_VERSION, run, "preprocess")
+def warm_up() -> None:
+    """Import the stage's cores (~0.2 s): the runner does it beside the stage before this one
+    (pipeline.runner.StageSpec.warm_up)."""
+    import stages.preprocess.core  # noqa: F401
+
+
+SPEC = StageSpec("preprocess", STAGE_VERSION, run, "preprocess", warm_up)
 
 __all__ = ["SPEC", "STAGE_VERSION", "run"]
