@@ -336,10 +336,17 @@ def _robust_statistic(reservoir, motion, r2m, polys, wm, hm, width, height, cfg:
             if x1 - x0 < 2 or y1 - y0 < 2:
                 continue
             h_cv = homography_ours_to_cv(frame_to_tile @ np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1.0]]))
-            col = cv2.warpPerspective(cv2.LUT(np.ascontiguousarray(frame[y0:y1, x0:x1]), _linear16_lut()), h_cv,
-                                      (tw, th), flags=flag, borderMode=cv2.BORDER_REPLICATE)
-            val = cv2.warpPerspective(valid[y0:y1, x0:x1], h_cv, (tw, th), flags=cv2.INTER_NEAREST,
-                                      borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+            shift = _integer_shift(h_cv)
+            if shift is not None:
+                # A whole-pixel shift (a static camera): the warps would copy pixels exactly
+                # (every interpolation weighs the sample itself by one); copy them directly.
+                col, val = _shifted(cv2.LUT(np.ascontiguousarray(frame[y0:y1, x0:x1]), _linear16_lut()),
+                                    valid[y0:y1, x0:x1], shift, tw, th)
+            else:
+                col = cv2.warpPerspective(cv2.LUT(np.ascontiguousarray(frame[y0:y1, x0:x1]), _linear16_lut()), h_cv,
+                                          (tw, th), flags=flag, borderMode=cv2.BORDER_REPLICATE)
+                val = cv2.warpPerspective(valid[y0:y1, x0:x1], h_cv, (tw, th), flags=cv2.INTER_NEAREST,
+                                          borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
             if not val.any():
                 continue
             cols.append(col)
@@ -488,6 +495,20 @@ def _integer_shift(h: np.ndarray) -> tuple[int, int] | None:
     if np.abs(h[:2, :2] - np.eye(2)).max() < 1e-12 and np.abs(h[2, :2]).max() < 1e-15 and np.abs(h[:2, 2] - t).max() < 1e-9:
         return int(t[0]), int(t[1])
     return None
+
+
+def _shifted(image: np.ndarray, valid: np.ndarray, shift: tuple[int, int], width: int, height: int
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """What `_robust_statistic`'s two warps give for a translation by whole pixels (dx, dy):
+    (image[y - dy, x - dx] with its border replicated, valid[y - dy, x - dx] > 0 and False
+    outside), over a width × height tile."""
+    dx, dy = shift
+    h, w = valid.shape
+    ys, xs = np.arange(height) - dy, np.arange(width) - dx
+    col = image[np.ix_(np.clip(ys, 0, h - 1), np.clip(xs, 0, w - 1))]
+    inside = ((ys >= 0) & (ys < h))[:, None] & ((xs >= 0) & (xs < w))[None, :]
+    val = (valid[np.ix_(np.clip(ys, 0, h - 1), np.clip(xs, 0, w - 1))] > 0) & inside
+    return col, val
 
 
 def _window(mosaic: Mosaic, shift: tuple[int, int], width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
