@@ -401,6 +401,16 @@ def track_frame(
                     anc_i = cols.ancestors(i_act.part)
                     tmpl = templates.value[level, m_int]
                 moves_all = bool(active[2])  # the torso angle (and the root) carry every chain
+                if pairing and not moves_all:
+                    # Only this stage's chains move: the other boundary points' distances to the
+                    # contour are measured once, and each iteration needs a tree of the moving
+                    # ones only (a contour point pairs when its nearest moving point is nearer
+                    # than every other, and within reach).
+                    moving = pos_o[cand] >= 0
+                    cand_m, cand_f = cand[moving], cand[~moving]
+                    d_fixed = np.full(len(maps.contour), np.inf)
+                    if len(cand_f):
+                        d_fixed = cKDTree(x_out[:, cand_f].T).query(maps.contour, distance_upper_bound=cfg.max_contour_px)[0]
                 joints_p = idx[idx >= 2]
                 roots_p = idx[idx < 2]
                 for _ in range(cfg.iterations):
@@ -420,9 +430,17 @@ def track_frame(
                         # Correspondences (mask contour → nearest silhouette outline point),
                         # renewed every iteration (ICP), point-to-line residuals. The other
                         # chains' outline points move only when the torso does (they hang on it).
-                        dist, nn = cKDTree(x_out[:, cand].T).query(maps.contour)
-                        s_idx = cand[nn]
-                        pair = (dist <= cfg.max_contour_px) & (pos_o[s_idx] >= 0)
+                        if moves_all:
+                            dist, nn = cKDTree(x_out[:, cand].T).query(maps.contour)
+                            s_idx = cand[nn]
+                            pair = (dist <= cfg.max_contour_px) & (pos_o[s_idx] >= 0)
+                        elif len(cand_m):
+                            dist, nn = cKDTree(x_out[:, cand_m].T).query(maps.contour, distance_upper_bound=cfg.max_contour_px)
+                            pair = (dist <= cfg.max_contour_px) & (dist < d_fixed)
+                            s_idx = np.zeros(len(nn), dtype=np.int64)
+                            s_idx[pair] = cand_m[nn[pair]]
+                        else:
+                            pair = np.zeros(len(maps.contour), dtype=bool)
                     if use_int and len(m_int):
                         p_i = kernel.plane(pose, i_act)
                         x_i, d_i = kernel.project(i_act.h, p_i)
