@@ -36,6 +36,23 @@ class TextureConfig:
     least occluded); here every frame counts and the occlusion test decides, so the default
     is 1 (2 made no measurable difference)."""
 
+    frame_weight_power: float = 4.0
+    """Robust merge across frames: after a first, plain pass, each frame's samples weigh
+    (RMS of their residuals against the merged texture)^−power, and the merge is redone
+    `reweight_passes` times. A frame whose walker departs from the texture as a whole (a pose
+    off by a few pixels smears every part; the light on her changes as she walks from sun to
+    shade, ±10 % per channel on the real clip) then pulls the texture less than the frames
+    that agree. Real clip walker-box PSNR (fully visible frames), 3 passes: power 0 (the plain
+    mean) 23.76 dB, 2 (inverse variance) 23.98, 3 24.02, 4 24.07 (whole frame 30.67 → 30.61);
+    synthetic panzoom BVH capture 28.08 → 28.21 dB at 4. Per-part instead of per-frame
+    residuals did worse (23.91 at power 2): the light changes the whole walker at once. 0: the
+    plain mean, one pass."""
+
+    reweight_passes: int = 3
+    """How many reweighted merges follow the plain one when `frame_weight_power` > 0 (each
+    reads the shot again: the merge keeps O(texels) state, never the samples). Real clip at
+    power 4: 1 pass 24.00 dB, 3 passes 24.07."""
+
     occlusion_tolerance_m: float = 0.005
     """A texel is hidden when another part's surface lies in front of it on the same pixel by
     more than this (metres). Small: where two parts meet (hip, shoulder) their surfaces cross,
@@ -63,6 +80,10 @@ class TextureConfig:
             raise ValueError(f"texture.view_weight_power must be ≥ 0, got {self.view_weight_power}")
         if self.anchor_weight < 1.0:
             raise ValueError(f"texture.anchor_weight must be ≥ 1, got {self.anchor_weight}")
+        if self.frame_weight_power < 0:
+            raise ValueError(f"texture.frame_weight_power must be ≥ 0, got {self.frame_weight_power}")
+        if not 0 <= self.reweight_passes <= 10:
+            raise ValueError(f"texture.reweight_passes must be 0 … 10, got {self.reweight_passes}")
         if self.occlusion_tolerance_m < 0:
             raise ValueError(f"texture.occlusion_tolerance_m must be ≥ 0, got {self.occlusion_tolerance_m}")
         if not 0.0 <= self.min_observed_fraction < 1.0:

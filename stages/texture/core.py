@@ -13,15 +13,19 @@ part in every frame, with the visibility made explicit, and merge:
    (optionally eroded; frames where the walker is hidden or absent thus add nothing).
 3. Its colour is the frame bilinearly sampled there, in linear light, and the texture is the
    weighted mean over frames (weight cos(view angle)^power, times `anchor_weight` on anchor
-   and complement-anchor frames; by default every sample weighs the same). The equal-weight
-   mean is the value that best reproduces all those frames in the least-squares sense, which
-   is what rendering the asset back is judged on.
+   and complement-anchor frames). The equal-weight mean is the value that best reproduces all
+   those frames in the least-squares sense; but a frame whose pose is off, or whose light
+   differs, pulls every texel it sees towards its own misfit. So the merge is robust across
+   frames: after the plain mean, each frame's samples are weighted by (their RMS residual
+   against the merged texture)^−`frame_weight_power` and the merge redone (iteratively
+   reweighted, `reweight_passes` more reads of the shot).
 4. Texels no frame saw (the far side of a side view) take the colour of the nearest seen texel
    in texture space; a part never seen (or glimpsed at fewer than `min_observed_fraction` of
    its texels) takes its left/right counterpart's texture, else the walker's mean colour. The renderer never shows them from the capture camera, but a
    remix or a DCC user may turn the walker round.
 
-Streaming: per frame O(texels) work and O(texels) accumulators; nothing grows with the shot.
+Streaming: per frame O(texels) work and O(texels) accumulators; nothing grows with the shot
+(the reweighted merges read the frames again rather than keep the samples).
 Pure numpy + OpenCV; no pxr.
 """
 
@@ -107,6 +111,11 @@ class TextureResult:
 
 
 _REMAP_ROW = 4096
+
+_RMS_FLOOR = 1e-4
+"""Added to a frame's RMS residual (linear light, ~0.03 sRGB code values in the mid-tones) before
+it is raised to −frame_weight_power, so a frame that matches exactly (a painted test shot) gets a
+finite weight."""
 
 
 class _Texels:
@@ -257,9 +266,19 @@ def _fill_unseen(colour: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return colour[rows, cols]
 
 
+def _passes(source, what: str, passes: int) -> Callable[[], Iterator]:
+    """A fresh iterator over `source` per pass: a zero-argument callable is called each time, a
+    collection is iterated again; a one-shot iterator serves only one pass."""
+    if callable(source):
+        return lambda: iter(source())
+    if passes > 1 and iter(source) is source:
+        raise ValueError(f"{passes} passes need the {what} as a collection or a callable, not a one-shot iterator")
+    return lambda: iter(source)
+
+
 def recover_textures(
-    frames: Iterable[np.ndarray],
-    masks: Iterable[np.ndarray] | None,
+    frames: Iterable[np.ndarray] | Callable[[], Iterable[np.ndarray]],
+    masks: Iterable[np.ndarray] | Callable[[], Iterable[np.ndarray]] | None,
     inputs: TextureInputs,
     cfg: TextureConfig | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -267,23 +286,47 @@ def recover_textures(
     """Recover every part's texture from the shot.
 
     Args:
-        frames: T uint8 sRGB (H, W, 3) frames at the processing size, in order.
-        masks: T bool (H, W) walker masks (None: sample wherever the model is; a wrong pose then
-            paints the background onto the walker).
+        frames: T uint8 sRGB (H, W, 3) frames at the processing size, in order: a collection, or
+            a zero-argument callable giving a fresh iterable per pass (1 + `cfg.reweight_passes`
+            passes; a one-shot iterator only where that is 1).
+        masks: T bool (H, W) walker masks, the same way (None: sample wherever the model is; a
+            wrong pose then paints the background onto the walker).
         inputs: the tracked walker and camera (TextureInputs).
         cfg: the stage's settings (None: the defaults).
-        progress: called as progress(done, total) after each frame.
+        progress: called as progress(done, total) after each frame of each pass.
     """
     cfg = cfg or TextureConfig()
     n = inputs.frame_count
+    texels = _Texels(inputs.atlases)
+    passes = 1 + (cfg.reweight_passes if cfg.frame_weight_power > 0 else 0)
+    frame_passes = _passes(frames, "frames", passes)
+    mask_passes = _passes(masks, "masks", passes) if masks is not None else None
+    mean = None
+    for j in range(passes):
+        done = j * n
+        step = (lambda k, _t, done=done: progress(done + k, passes * n)) if progress else None
+        sums, frames_used, samples = _merge_pass(
+            frame_passes(), mask_passes() if mask_passes else None, inputs, cfg, texels, mean, step)
+        mean = sums[1:].T / np.maximum(sums[0], 1e-300)[:, None]
+    weight, colour = sums[0], np.ascontiguousarray(sums[1:].T)
+    walker_mean = colour.sum(axis=0) / weight.sum() if weight.sum() > 0 else None
+    return _finish(inputs, cfg, texels, weight, colour, frames_used, samples, walker_mean)
+
+
+def _merge_pass(
+    frames: Iterator[np.ndarray], masks: Iterator[np.ndarray] | None, inputs: TextureInputs, cfg: TextureConfig,
+    texels: _Texels, mean: np.ndarray | None, progress: Callable[[int, int], None] | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One pass over the shot: (sums (4, texels): weights, then weight × R, G, B; frames each
+    part got samples from; samples per frame). Given the previous pass's (texels, 3) linear
+    `mean`, each frame's samples also weigh (RMS residual against it)^−frame_weight_power."""
+    n = inputs.frame_count
     w, h = inputs.image_size
     cos_min = float(np.cos(np.radians(cfg.max_view_angle_deg)))
-    texels = _Texels(inputs.atlases)
-    sums = np.zeros((4, texels.count))  # per texel: sum of weights, then of weight × R, G, B
+    sums = np.zeros((4, texels.count))
     frames_used = np.zeros(len(inputs.atlases), dtype=np.int64)
     samples = np.zeros(n, dtype=np.int64)
     erode = np.ones((2 * cfg.mask_erosion_px + 1,) * 2, np.uint8) if cfg.mask_erosion_px else None
-    mask_iter: Iterator[np.ndarray] | None = iter(masks) if masks is not None else None
     k = -1
     for k, frame in enumerate(frames):
         if k >= n:
@@ -291,8 +334,8 @@ def recover_textures(
         if frame.shape != (h, w, 3) or frame.dtype != np.uint8:
             raise ValueError(f"frame {k}: expected uint8 ({h}, {w}, 3), got {frame.dtype} {frame.shape}")
         mask = None
-        if mask_iter is not None:
-            mask = next(mask_iter, None)
+        if masks is not None:
+            mask = next(masks, None)
             if mask is None:
                 raise ValueError(f"the walker masks end at frame {k}, before the {n} frames")
             if mask.shape != (h, w):
@@ -307,12 +350,17 @@ def recover_textures(
         if len(idx):
             rgb = _bilinear_linear(frame, xy).astype(np.float64)
             boost = cfg.anchor_weight if k in inputs.anchor_frames else 1.0
+            if mean is not None:
+                # A frame whose walker departs from the merged texture as a whole (its pose
+                # misregistered, the light on her changed) counts less: the texture then fits
+                # the frames that agree with each other instead of smearing towards the odd ones.
+                rms = np.sqrt(np.mean(np.sum((rgb - mean[idx]) ** 2, axis=1)))
+                boost /= (rms + _RMS_FLOOR) ** cfg.frame_weight_power
             wgt = boost * cos.astype(np.float64) ** cfg.view_weight_power
             # A frame gives a texel at most one sample (idx has no repeats): each sum grows by
             # exactly this frame's term, and only this frame's texels are touched.
-            np.add.at(sums[0], idx, wgt)
-            for c in range(3):
-                np.add.at(sums[c + 1], idx, wgt * rgb[:, c])
+            sums[0, idx] += wgt
+            sums[1:, idx] += wgt * rgb.T
             # idx is ascending and the parts' texels are contiguous: a part has samples where
             # its slice of idx is not empty.
             frames_used += np.diff(np.searchsorted(idx, texels.offsets)) > 0
@@ -321,9 +369,7 @@ def recover_textures(
             progress(k + 1, n)
     if k + 1 != n:
         raise ValueError(f"got {k + 1} frames, the stage describes {n}")
-    weight, colour = sums[0], np.ascontiguousarray(sums[1:].T)
-    walker_mean = colour.sum(axis=0) / weight.sum() if weight.sum() > 0 else None
-    return _finish(inputs, cfg, texels, weight, colour, frames_used, samples, walker_mean)
+    return sums, frames_used, samples
 
 
 def _finish(inputs: TextureInputs, cfg: TextureConfig, texels: _Texels, weight: np.ndarray, colour_sum: np.ndarray,
