@@ -7,10 +7,10 @@ table computed once by colour-science's sRGB EOTF, so per-frame cost is one gath
 
 Importing colour-science costs over a second of CPU per process, so it is imported on first
 use. The 8-bit tables (`srgb8_to_linear`'s decode, `linear16_to_srgb8_table`'s encode of the
-65536 linear values k / 65535) are colour-science's output stored in
-`assets/srgb8_tables.npz` (`build_srgb8_tables`, checked against colour-science by
-tests/test_colourspace.py; `python -m pipeline.colourspace` rewrites it), so a stage that
-needs only them never imports it.
+65536 linear values k / 65535, and the 255 decision thresholds of `linear_to_srgb8`'s encode)
+are colour-science's output stored in `assets/srgb8_tables.npz` (`build_srgb8_tables`,
+checked against colour-science by tests/test_colourspace.py; `python -m pipeline.colourspace`
+rewrites it), so the 8-bit conversions never import it.
 """
 
 from __future__ import annotations
@@ -44,11 +44,25 @@ def _colour():
 
 def build_srgb8_tables() -> dict[str, np.ndarray]:
     """The 8-bit tables from colour-science: 'decode' (256,) float32 linear value of each sRGB
-    code; 'encode16' (65536,) uint8 `linear_to_srgb8` of k / 65535."""
+    code; 'encode16' (65536,) uint8 encode of k / 65535; 'thresholds' (255,) float64, entry
+    c - 1 the smallest float64 in [0, 1] that encodes to a code ≥ c (bisection over the
+    float64 bit patterns; the encode is a monotone step function of the linear value)."""
     codes = np.arange(256, dtype=np.float64) / 255.0
     decode = np.asarray(_colour().models.eotf_sRGB(codes), dtype=np.float32)
-    encode16 = linear_to_srgb8(np.arange(65536, dtype=np.float64) / 65535.0)
-    return {"decode": decode, "encode16": encode16}
+    encode16 = _encode_colour(np.arange(65536, dtype=np.float64) / 65535.0)
+    target = np.arange(1, 256)
+    lo = np.zeros(255, np.int64)  # _encode_colour(lo) < c <= _encode_colour(hi), as float64 bits
+    hi = np.full(255, np.float64(1.0).view(np.int64), np.int64)
+    while (hi - lo > 1).any():
+        mid = (lo + hi) // 2
+        up = _encode_colour(mid.view(np.float64)).astype(np.int64) >= target
+        hi, lo = np.where(up, mid, hi), np.where(up, lo, mid)
+    return {"decode": decode, "encode16": encode16, "thresholds": hi.view(np.float64)}
+
+
+def _encode_colour(values: np.ndarray) -> np.ndarray:
+    """`linear_to_srgb8` computed by colour-science (the reference its stored thresholds come from)."""
+    return np.clip(np.rint(linear_to_srgb(values) * 255.0), 0, 255).astype(np.uint8)
 
 
 @lru_cache(maxsize=1)
@@ -86,8 +100,17 @@ def linear_to_srgb(values: np.ndarray) -> np.ndarray:
 
 
 def linear_to_srgb8(values: np.ndarray) -> np.ndarray:
-    """Linear floats → uint8 sRGB code values (rounded to nearest)."""
-    return np.clip(np.rint(linear_to_srgb(values) * 255.0), 0, 255).astype(np.uint8)
+    """Linear floats → uint8 sRGB code values (rounded to nearest), clipped to [0, 1] first.
+
+    colour-science's encode, by its 255 decision thresholds (stored): the code of a value is
+    the number of thresholds at or below it, the same code for every float (NaN gives 0, as
+    the cast of colour-science's NaN does)."""
+    x = np.asarray(values, dtype=np.float64)
+    code = np.searchsorted(_tables()["thresholds"], np.clip(x, 0.0, 1.0), side="right").astype(np.uint8)
+    nan = np.isnan(x)
+    if nan.any():
+        code[nan] = 0
+    return code
 
 
 def srgb8_to_lab(image: np.ndarray) -> np.ndarray:

@@ -1,5 +1,6 @@
-"""pipeline.colourspace's stored 8-bit tables are colour-science's own output, and the stage
-that needs only them does not import colour-science (over a second of CPU per process)."""
+"""pipeline.colourspace's stored 8-bit tables are colour-science's own output, the 8-bit encode
+by its thresholds gives colour-science's codes, and the 8-bit conversions do not import
+colour-science (over a second of CPU per process)."""
 
 from __future__ import annotations
 
@@ -22,16 +23,26 @@ def test_stored_tables_are_colour_sciences():
         assert stored[name].dtype == table.dtype and np.array_equal(stored[name], table), name
 
 
+def test_encode_by_thresholds_is_colour_sciences_for_every_float():
+    th = colourspace._tables()["thresholds"]
+    rng = np.random.default_rng(0)
+    x = np.concatenate([th, np.nextafter(th, 0.0), np.nextafter(th, 2.0), [0.0, -0.0, 1.0, -1.0, 2.0, np.inf, -np.inf],
+                        rng.random(100_000), rng.random(100_000) ** 4, rng.normal(0.5, 0.6, 100_000)])
+    for values in (x, x.astype(np.float32), x[:300_000].reshape(-1, 1000, 3)):
+        assert np.array_equal(colourspace.linear_to_srgb8(values), colourspace._encode_colour(values))
+
+
 def test_tables_agree_with_the_float_functions():
     codes = np.arange(256, dtype=np.uint8)
     assert np.array_equal(colourspace.srgb8_to_linear(codes), colourspace.srgb_to_linear(codes / 255.0))
     k = np.arange(65536)
-    assert np.array_equal(colourspace.linear16_to_srgb8_table()[k], colourspace.linear_to_srgb8(k / 65535.0))
+    assert np.array_equal(colourspace.linear16_to_srgb8_table()[k], colourspace._encode_colour(k / 65535.0))
 
 
 def test_tables_need_no_colour_science():
     code = ("import sys; import numpy as np; from pipeline.colourspace import srgb8_to_linear, linear16_to_srgb8_table; "
-            "srgb8_to_linear(np.zeros(3, np.uint8)); linear16_to_srgb8_table(); "
+            "from pipeline.colourspace import linear_to_srgb8; "
+            "srgb8_to_linear(np.zeros(3, np.uint8)); linear16_to_srgb8_table(); linear_to_srgb8(np.zeros(3)); "
             "import stages.preprocess.mosaic as m; m._colour_tables(); print('colour' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
