@@ -504,6 +504,9 @@ def _shifted(image: np.ndarray, valid: np.ndarray, shift: tuple[int, int], width
     outside), over a width × height tile."""
     dx, dy = shift
     h, w = valid.shape
+    if 0 <= -dx and width - dx <= w and 0 <= -dy and height - dy <= h:  # inside: a window
+        win = (slice(-dy, height - dy), slice(-dx, width - dx))
+        return image[win], valid[win] > 0
     ys, xs = np.arange(height) - dy, np.arange(width) - dx
     col = image[np.ix_(np.clip(ys, 0, h - 1), np.clip(xs, 0, w - 1))]
     inside = ((ys >= 0) & (ys < h))[:, None] & ((xs >= 0) & (xs < w))[None, :]
