@@ -39,23 +39,42 @@ def test_a_darker_frame_pulls_the_robust_merge_less():
     assert _torso_error(robust, 150) <= 1
 
 
-def test_reweighting_reads_the_shot_again():
-    p2w, w2c = _scene(frames=2)
+def test_reweighting_reads_the_shot_once_and_closes_its_spill(monkeypatch):
+    """The reweighted passes read the first pass's samples back from a temporary file: the frames
+    and masks stream once (one-shot iterators do), and the file is closed (so deleted)
+    afterwards, also when the shot turns out bad half-way."""
+    from stages.texture import core
+
+    spills = []
+
+    class Recorded(core._SampleSpill):
+        def __init__(self):
+            super().__init__()
+            spills.append(self)
+
+    monkeypatch.setattr(core, "_SampleSpill", Recorded)
+    p2w, w2c = _scene(frames=3)
     frames, masks = _paint(p2w, w2c, np.full((12, 3), 100))
+    frames[1] = np.where(masks[1][..., None], (frames[1] * 0.7).astype(np.uint8), frames[1])
     inputs = _inputs(p2w, w2c)
     cfg = replace(EXACT, frame_weight_power=4.0, reweight_passes=2)
-    calls = []
+    read = []
 
-    def frames_fn():
-        calls.append(1)
-        return iter(frames)
+    def once(items):
+        for i, item in enumerate(items):
+            read.append(i)
+            yield item
 
-    as_callable = recover_textures(frames_fn, lambda: iter(masks), inputs, cfg)
-    assert len(calls) == 3
-    as_lists = recover_textures(frames, masks, inputs, cfg)
-    for name in JOINT_NAMES:
-        np.testing.assert_array_equal(as_callable.textures[name], as_lists.textures[name])
-    with pytest.raises(ValueError, match="one-shot iterator"):
-        recover_textures(iter(frames), masks, inputs, cfg)
-    # One pass (no reweighting) still streams a one-shot iterator.
-    recover_textures(iter(frames), iter(masks), inputs, replace(cfg, frame_weight_power=0.0))
+    streamed = recover_textures(once(frames), iter(masks), inputs, cfg)
+    assert read == [0, 1, 2]
+    more = recover_textures(frames, masks, inputs, replace(cfg, reweight_passes=4))
+    one = recover_textures(frames, masks, inputs, replace(cfg, reweight_passes=1))
+    plain = recover_textures(frames, masks, inputs, replace(cfg, frame_weight_power=0.0))
+    torso = JOINT_NAMES[JOINT_INDEX["torso"]]
+    # Each pass moves the texture further from the dark frame: the passes did use the samples.
+    errors = [_torso_error(r, 100) for r in (plain, one, streamed, more)]
+    assert errors[0] > errors[1] >= errors[2] >= errors[3] and errors[0] > errors[3] + 2, errors
+    assert not np.array_equal(plain.textures[torso], streamed.textures[torso])
+    with pytest.raises(ValueError, match="masks end"):
+        recover_textures(frames, masks[:2], inputs, cfg)
+    assert len(spills) == 4 and all(sp._file.closed for sp in spills)  # the plain merge needs none

@@ -23,8 +23,6 @@ STAGE_VERSION = 4
 
 def run(ctx: StageContext) -> StageOutcome:
     """Recover the part textures of `ctx.source`'s walker and author this stage's layer."""
-    from functools import partial
-
     from pipeline.errors import BadInputError
     from pipeline.images import write_rgb8
     from pipeline.mask_video import iter_stage_masks
@@ -46,13 +44,13 @@ def run(ctx: StageContext) -> StageOutcome:
     mask_path = ctx.run_dir / WALKER_MASKS
     masks = None
     if mask_path.is_file():
-        masks = partial(iter_stage_masks, mask_path, source.size)  # a fresh reader per pass
+        masks = iter_stage_masks(mask_path, source.size)
     else:
         warnings.append(f"no walker masks at {WALKER_MASKS}: textures sampled wherever the model is "
                         "(a pose error paints the background onto the walker)")
     bar = ctx.progress("texture")
     try:
-        result = recover_textures(source.frames, masks, inputs, cfg, progress=bar.update)
+        result = recover_textures(source.frames(), masks, inputs, cfg, progress=bar.update)
     except ValueError as exc:
         raise BadInputError(f"texture: {exc}") from None
     finally:

@@ -50,8 +50,8 @@ class TextureConfig:
 
     reweight_passes: int = 3
     """How many reweighted merges follow the plain one when `frame_weight_power` > 0 (each
-    reads the shot again: the merge keeps O(texels) state, never the samples). Real clip at
-    power 4: 1 pass 24.00 dB, 3 passes 24.07."""
+    reads back the samples the first pass kept in a temporary file, not the shot: memory stays
+    O(texels)). Real clip at power 4: 1 pass 24.00 dB, 3 passes 24.07."""
 
     occlusion_tolerance_m: float = 0.005
     """A texel is hidden when another part's surface lies in front of it on the same pixel by

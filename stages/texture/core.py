@@ -18,21 +18,26 @@ part in every frame, with the visibility made explicit, and merge:
    differs, pulls every texel it sees towards its own misfit. So the merge is robust across
    frames: after the plain mean, each frame's samples are weighted by (their RMS residual
    against the merged texture)^−`frame_weight_power` and the merge redone (iteratively
-   reweighted, `reweight_passes` more reads of the shot).
+   reweighted, `reweight_passes` more passes over the samples).
 4. Texels no frame saw (the far side of a side view) take the colour of the nearest seen texel
    in texture space; a part never seen (or glimpsed at fewer than `min_observed_fraction` of
    its texels) takes its left/right counterpart's texture, else the walker's mean colour. The renderer never shows them from the capture camera, but a
    remix or a DCC user may turn the walker round.
 
-Streaming: per frame O(texels) work and O(texels) accumulators; nothing grows with the shot
-(the reweighted merges read the frames again rather than keep the samples).
+Streaming: per frame O(texels) work and O(texels) accumulators; nothing in memory grows with
+the shot. The first pass keeps each frame's samples in a temporary file (`_SampleSpill`, ~150 kB
+a frame at 640×360), which the reweighted passes read back: they cost the accumulation only,
+not the projection, the visibility and the decoding of every frame and mask again.
 Pure numpy + OpenCV; no pxr.
 """
 
 from __future__ import annotations
 
+import contextlib
+import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import Self
 
 import cv2
 import numpy as np
@@ -266,19 +271,39 @@ def _fill_unseen(colour: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return colour[rows, cols]
 
 
-def _passes(source, what: str, passes: int) -> Callable[[], Iterator]:
-    """A fresh iterator over `source` per pass: a zero-argument callable is called each time, a
-    collection is iterated again; a one-shot iterator serves only one pass."""
-    if callable(source):
-        return lambda: iter(source())
-    if passes > 1 and iter(source) is source:
-        raise ValueError(f"{passes} passes need the {what} as a collection or a callable, not a one-shot iterator")
-    return lambda: iter(source)
+class _SampleSpill:
+    """Each frame's samples (frame index, texel indices, linear colours, view cosines) in a
+    temporary file, written by the first merge pass and read back, in order, by the others:
+    memory stays flat in the shot's length and the file is gone when the spill is closed."""
+
+    def __init__(self) -> None:
+        self._file = tempfile.TemporaryFile(prefix="walkcap-texture-")  # noqa: SIM115 (closed by close/__exit__)
+        self.frames = 0
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def write(self, k: int, idx: np.ndarray, rgb: np.ndarray, cos: np.ndarray) -> None:
+        for a in (np.array([k], np.int64), idx, rgb, cos):
+            np.save(self._file, a, allow_pickle=False)
+        self.frames += 1
+
+    def read(self) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        self._file.seek(0)
+        for _ in range(self.frames):
+            k, idx, rgb, cos = (np.load(self._file, allow_pickle=False) for _ in range(4))
+            yield int(k[0]), idx, rgb, cos
+
+    def close(self) -> None:
+        self._file.close()
 
 
 def recover_textures(
-    frames: Iterable[np.ndarray] | Callable[[], Iterable[np.ndarray]],
-    masks: Iterable[np.ndarray] | Callable[[], Iterable[np.ndarray]] | None,
+    frames: Iterable[np.ndarray],
+    masks: Iterable[np.ndarray] | None,
     inputs: TextureInputs,
     cfg: TextureConfig | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -286,11 +311,10 @@ def recover_textures(
     """Recover every part's texture from the shot.
 
     Args:
-        frames: T uint8 sRGB (H, W, 3) frames at the processing size, in order: a collection, or
-            a zero-argument callable giving a fresh iterable per pass (1 + `cfg.reweight_passes`
-            passes; a one-shot iterator only where that is 1).
-        masks: T bool (H, W) walker masks, the same way (None: sample wherever the model is; a
-            wrong pose then paints the background onto the walker).
+        frames: T uint8 sRGB (H, W, 3) frames at the processing size, in order (read once,
+            streamed).
+        masks: T bool (H, W) walker masks, in step with `frames` (None: sample wherever the
+            model is; a wrong pose then paints the background onto the walker).
         inputs: the tracked walker and camera (TextureInputs).
         cfg: the stage's settings (None: the defaults).
         progress: called as progress(done, total) after each frame of each pass.
@@ -299,33 +323,29 @@ def recover_textures(
     n = inputs.frame_count
     texels = _Texels(inputs.atlases)
     passes = 1 + (cfg.reweight_passes if cfg.frame_weight_power > 0 else 0)
-    frame_passes = _passes(frames, "frames", passes)
-    mask_passes = _passes(masks, "masks", passes) if masks is not None else None
-    mean = None
-    for j in range(passes):
-        done = j * n
-        step = (lambda k, _t, done=done: progress(done + k, passes * n)) if progress else None
-        sums, frames_used, samples = _merge_pass(
-            frame_passes(), mask_passes() if mask_passes else None, inputs, cfg, texels, mean, step)
-        mean = sums[1:].T / np.maximum(sums[0], 1e-300)[:, None]
+    with _SampleSpill() if passes > 1 else contextlib.nullcontext() as spill:
+        observed = _frame_samples_of_shot(iter(frames), None if masks is None else iter(masks), inputs, cfg, texels,
+                                          spill, (lambda k, _t: progress(k, passes * n)) if progress else None)
+        mean = None
+        for j in range(passes):
+            sums, frames_used, samples = _merge(observed if j == 0 else spill.read(), inputs, cfg, texels, mean)
+            mean = sums[1:].T / np.maximum(sums[0], 1e-300)[:, None]
+            if progress and j > 0:
+                progress((j + 1) * n, passes * n)
     weight, colour = sums[0], np.ascontiguousarray(sums[1:].T)
     walker_mean = colour.sum(axis=0) / weight.sum() if weight.sum() > 0 else None
     return _finish(inputs, cfg, texels, weight, colour, frames_used, samples, walker_mean)
 
 
-def _merge_pass(
+def _frame_samples_of_shot(
     frames: Iterator[np.ndarray], masks: Iterator[np.ndarray] | None, inputs: TextureInputs, cfg: TextureConfig,
-    texels: _Texels, mean: np.ndarray | None, progress: Callable[[int, int], None] | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One pass over the shot: (sums (4, texels): weights, then weight × R, G, B; frames each
-    part got samples from; samples per frame). Given the previous pass's (texels, 3) linear
-    `mean`, each frame's samples also weigh (RMS residual against it)^−frame_weight_power."""
+    texels: _Texels, spill: _SampleSpill | None, progress: Callable[[int, int], None] | None,
+) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """(frame k, texel indices, linear colours (n, 3) float32, view cosines) of every frame
+    with samples, in order (written to `spill` too, when given); the frames and masks checked."""
     n = inputs.frame_count
     w, h = inputs.image_size
     cos_min = float(np.cos(np.radians(cfg.max_view_angle_deg)))
-    sums = np.zeros((4, texels.count))
-    frames_used = np.zeros(len(inputs.atlases), dtype=np.int64)
-    samples = np.zeros(n, dtype=np.int64)
     erode = np.ones((2 * cfg.mask_erosion_px + 1,) * 2, np.uint8) if cfg.mask_erosion_px else None
     k = -1
     for k, frame in enumerate(frames):
@@ -342,33 +362,51 @@ def _merge_pass(
                 raise ValueError(f"mask {k}: expected ({h}, {w}), got {mask.shape}")
             if erode is not None:
                 mask = cv2.erode(mask.astype(np.uint8), erode).astype(bool)
-        if mask is not None and not mask.any():  # walker absent or hidden: nothing to take
-            if progress:
-                progress(k + 1, n)
-            continue
-        idx, xy, cos = _frame_samples(inputs, texels, k, cfg, cos_min, mask)
-        if len(idx):
-            rgb = _bilinear_linear(frame, xy).astype(np.float64)
-            boost = cfg.anchor_weight if k in inputs.anchor_frames else 1.0
-            if mean is not None:
-                # A frame whose walker departs from the merged texture as a whole (its pose
-                # misregistered, the light on her changed) counts less: the texture then fits
-                # the frames that agree with each other instead of smearing towards the odd ones.
-                rms = np.sqrt(np.mean(np.sum((rgb - mean[idx]) ** 2, axis=1)))
-                boost /= (rms + _RMS_FLOOR) ** cfg.frame_weight_power
-            wgt = boost * cos.astype(np.float64) ** cfg.view_weight_power
-            # A frame gives a texel at most one sample (idx has no repeats): each sum grows by
-            # exactly this frame's term, and only this frame's texels are touched.
-            sums[0, idx] += wgt
-            sums[1:, idx] += wgt * rgb.T
-            # idx is ascending and the parts' texels are contiguous: a part has samples where
-            # its slice of idx is not empty.
-            frames_used += np.diff(np.searchsorted(idx, texels.offsets)) > 0
-            samples[k] = len(idx)
+        if mask is None or mask.any():  # an empty mask: the walker absent or hidden, nothing to take
+            idx, xy, cos = _frame_samples(inputs, texels, k, cfg, cos_min, mask)
+            if len(idx):
+                rgb = _bilinear_linear(frame, xy)
+                if spill is not None:
+                    spill.write(k, idx, rgb, cos)
+                yield k, idx, rgb, cos
         if progress:
             progress(k + 1, n)
     if k + 1 != n:
         raise ValueError(f"got {k + 1} frames, the stage describes {n}")
+
+
+def _merge(
+    observed: Iterable[tuple[int, np.ndarray, np.ndarray, np.ndarray]], inputs: TextureInputs, cfg: TextureConfig,
+    texels: _Texels, mean: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One merge pass over the frames' samples: (sums (4, texels): weights, then weight × R, G,
+    B; frames each part got samples from; samples per frame). Given the previous pass's
+    (texels, 3) linear `mean`, each frame's samples also weigh (RMS residual against
+    it)^−frame_weight_power."""
+    sums = np.zeros((4, texels.count))
+    frames_used = np.zeros(len(inputs.atlases), dtype=np.int64)
+    samples = np.zeros(inputs.frame_count, dtype=np.int64)
+    for k, idx, rgb, cos in observed:
+        rgb = rgb.astype(np.float64)
+        boost = cfg.anchor_weight if k in inputs.anchor_frames else 1.0
+        if mean is not None:
+            # A frame whose walker departs from the merged texture as a whole (its pose
+            # misregistered, the light on her changed) counts less: the texture then fits
+            # the frames that agree with each other instead of smearing towards the odd ones.
+            rms = np.sqrt(np.mean(np.sum((rgb - mean[idx]) ** 2, axis=1)))
+            boost /= (rms + _RMS_FLOOR) ** cfg.frame_weight_power
+        wgt = boost * cos.astype(np.float64) ** cfg.view_weight_power
+        # A frame gives a texel at most one sample (idx has no repeats): each sum grows by
+        # exactly this frame's term, and only this frame's texels are touched.
+        # (One channel at a time: numpy's 1-D fancy add is several times faster than the 2-D
+        # one, and each element gets the same single addition.)
+        sums[0, idx] += wgt
+        for c in range(3):
+            sums[1 + c, idx] += wgt * rgb[:, c]
+        # idx is ascending and the parts' texels are contiguous: a part has samples where
+        # its slice of idx is not empty.
+        frames_used += np.diff(np.searchsorted(idx, texels.offsets)) > 0
+        samples[k] = len(idx)
     return sums, frames_used, samples
 
 
