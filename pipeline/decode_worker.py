@@ -70,15 +70,22 @@ def decode_to_cache(
     progress: Callable[[int, int], None] | None = None,
     cpu_seconds: int = 3600,
     address_space: int = DEFAULT_ADDRESS_SPACE_BYTES,
+    on_spawned: Callable[[], None] | None = None,
 ) -> DecodedCache:
     """Probe `video` and decode its frame range `frames` ('A:B' or None for all) into `cache`,
-    resized so the long side is at most `max_size`, all in a limited child process."""
+    resized so the long side is at most `max_size`, all in a limited child process.
+
+    `on_spawned` is called once the child runs: from then on this process may start threads
+    (the child is spawned with a preexec_fn, which must not run while another thread may hold
+    the import lock), and it only waits for the child's messages."""
     cmd = [sys.executable, "-m", "pipeline.decode_worker", str(video), str(cache),
            "--frames", frames or ":", "--max-size", str(max_size or 0),
            "--max-frame-pixels", str(max_frame_pixels), "--max-frames", str(max_frames)]
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             preexec_fn=_limit(address_space, cpu_seconds))
+    if on_spawned is not None:
+        on_spawned()
     info = result = None
     assert proc.stdout is not None
     for line in proc.stdout:

@@ -74,8 +74,10 @@ class FrameSource:
         max_frame_pixels: int = DEFAULT_MAX_FRAME_PIXELS,
         max_frames: int = DEFAULT_MAX_FRAMES,
         progress: Callable[[int, int], None] | None = None,
+        on_spawned: Callable[[], None] | None = None,
     ) -> FrameSource:
-        """Probe and decode (in a sandboxed child) into `cache_dir`; BadInputError on bad input."""
+        """Probe and decode (in a sandboxed child) into `cache_dir`; BadInputError on bad input.
+        `on_spawned`: called once the decoder child runs (`decode_worker.decode_to_cache`)."""
         from pipeline.decode_worker import decode_to_cache
         from pipeline.errors import BadInputError
 
@@ -85,7 +87,8 @@ class FrameSource:
         cache_dir = Path(cache_dir)
         cache_dir.mkdir(parents=True, exist_ok=True)
         cache = cache_dir / "frames.rgb8"
-        decoded = decode_to_cache(path, cache, frames, max_size, max_frame_pixels, max_frames, progress)
+        decoded = decode_to_cache(path, cache, frames, max_size, max_frame_pixels, max_frames, progress,
+                                  on_spawned=on_spawned)
         return cls(path, decoded.info, decoded.start, decoded.stop, (decoded.width, decoded.height), cache)
 
     @property

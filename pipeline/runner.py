@@ -211,14 +211,24 @@ def capture(
     staging = _new_staging(target)
     limits = getattr(cfg, "limits", None)
     caps = {} if limits is None else {"max_frame_pixels": limits.max_frame_pixels, "max_frames": limits.max_frames}
+    # A capture that runs every stage (no --resume) warms them up while the decoder child works:
+    # this process only waits for it then, and the imports (torch: seconds) would otherwise
+    # take the second core from the first stages.
+    warming: list[threading.Thread] = []
+
+    def warm_during_decode() -> None:
+        if not resume:
+            warming.append(_start_warm_ups(stages))
+
     try:
         (staging / "layers").mkdir(parents=True, exist_ok=True)
         with FrameProgress("decode", enabled=progress_enabled) as bar:
             source = FrameSource.open(video, staging / "cache", frames=frames, max_size=cfg.max_size,
-                                      progress=bar.update, **caps)
+                                      progress=bar.update, on_spawned=warm_during_decode, **caps)
         failed: ValidationFailed | None = None
         try:
-            record = _run_stages(video, staging, cfg, stages, model, source, resume, progress_enabled, log)
+            record = _run_stages(video, staging, cfg, stages, model, source, resume, progress_enabled, log,
+                                 warming[0] if warming else None)
         except ValidationFailed as exc:  # complete but invalid: kept (run.json says why), exit 4
             failed = exc
         finally:
@@ -340,8 +350,8 @@ def _commit(staging: Path, run_dir: Path) -> None:
 def _start_warm_ups(specs: Sequence[StageSpec]) -> threading.Thread:
     """Run the `warm_up` of each of `specs` that has one, in order, in a started thread.
 
-    Started only once the frames are decoded: the decoder is a child process spawned with a
-    preexec_fn, which must not fork while another thread may hold the import lock.
+    Started only once the decoder child runs: it is spawned with a preexec_fn, which must not
+    fork while another thread may hold the import lock.
     """
     hooks = [spec.warm_up for spec in specs if spec.warm_up is not None]
 
@@ -357,7 +367,10 @@ def _start_warm_ups(specs: Sequence[StageSpec]) -> threading.Thread:
     return thread
 
 
-def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log) -> dict:
+def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_enabled, log,
+                warming: threading.Thread | None = None) -> dict:
+    """Run (or, resuming, skip) each stage; `warming`: the stages' warm-ups, already started
+    (else they start with the first stage that runs, for the stages after it)."""
     from pipeline.usd import prims
     from pipeline.usd.stage import save_layer
     from pipeline.validate import failing, validate_stage
@@ -397,7 +410,6 @@ def _run_stages(video, run_dir, cfg, stages, model, source, resume, progress_ena
         return FrameProgress(label, enabled=progress_enabled)
 
     order = [model, *stages]
-    warming: threading.Thread | None = None
     for i, spec in enumerate(order):
         section = getattr(cfg, spec.config_key) if spec.config_key else None
         input_digest = hashlib.sha256(json.dumps(

@@ -164,3 +164,23 @@ def test_later_stages_warm_up_in_a_thread_once_a_stage_runs(tmp_path, video):
     seen.clear()
     capture(video, out, DummyCapture(), [SPEC, bad, later], MODEL_SPEC, resume=True)
     assert seen == []  # nothing ran, so nothing warmed up
+
+
+def test_a_full_capture_warms_the_stages_up_while_the_decoder_runs(tmp_path, video, monkeypatch):
+    from pipeline import frames
+
+    decoding = {"now": False}
+    opened = frames.FrameSource.open.__func__
+
+    def open_(cls, *a, **k):
+        decoding["now"] = True
+        try:
+            return opened(cls, *a, **k)
+        finally:
+            decoding["now"] = False
+
+    monkeypatch.setattr(frames.FrameSource, "open", classmethod(open_))
+    seen = []
+    late = replace(SPEC, name="track", warm_up=lambda: seen.append(decoding["now"]))
+    capture(video, tmp_path / "run", DummyCapture(), [SPEC, late], MODEL_SPEC)
+    assert seen == [True]  # during the decode: the child works, this process waits for it
