@@ -28,7 +28,7 @@ from collections.abc import Iterable, Iterator
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
-STAGE_VERSION = 3
+STAGE_VERSION = 4
 """2: hypothesis search (local phase, limb grids) before the refinement; part widths measured
 on the mask and authored as the part meshes."""
 

@@ -48,13 +48,17 @@ class TrackConfig:
     below: the paper's refreshed templates; between anchors errors cannot accumulate), or
     'first' (only when first seen)."""
 
-    brightness_weight: float = 0.2
+    brightness_weight: float = 0.1
     """Weight of the brightness-constancy residuals (eqs. 21–26), each divided by the frame's
     robust intensity spread (MAD) so that the weight is contrast-free. There are about twice
     as many interior points as outline points; at weight 1 brightness dominates and its
     frame-to-frame errors add up (on the synthetic BVH shots the median joint error rose from
     0.96 % to 1.35 % of the leg), at 0 the arms lose the texture that places them in front of
-    the torso (arm angle error 2.3° → 3.8°)."""
+    the torso (arm angle error 2.3° → 3.8°). Between, 0.2 → 0.1: the four synthetic BVH shots'
+    median joint error 38.8–47.2 % → 45.2–47.1 % below recognition's (their templates, renewed
+    from frames whose pose is a little off, had pulled the whole walker ~0.5 px down on the
+    panzoom shot); the real clip's rendered-silhouette IoU 0.767 → 0.777, walker box 24.07 →
+    24.05 dB."""
 
     silhouette_weight: float = 1.0
     """Weight of the silhouette residuals (model outline → mask contour by the mask's signed
