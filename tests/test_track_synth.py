@@ -132,10 +132,12 @@ def test_tracking_beats_recognition_on_bvh_walks(case, shot_root, shared_data):
     before = errors(projected_joints(recognized), truth) | end_errors(projected_ends(recognized), truth_ends)
     after = errors(projected_joints(tracked), truth) | end_errors(projected_ends(tracked), truth_ends)
     print(f"\n{case_name(case)} recognize {before}\n{case_name(case)} track     {after}")
-    # Mean joint error (every joint, every frame): at least 40 % lower than recognition's (the
-    # issue's bar); the median within its 1.5 % of the leg with room; the leg angles clearly
-    # better and within 3°, the upper arms within 3° (the issue allows 5°).
+    # Joint error (every joint, every frame) at least 40 % lower than recognition's (the
+    # issue's bar), by the mean and by the median (measured 45-47 % lower); the median within
+    # its 1.5 % of the leg with room; the leg angles clearly better and within 3°, the upper
+    # arms within 3° (the issue allows 5°).
     assert after["mean_px"] < 0.6 * before["mean_px"]
+    assert after["median_px"] < 0.6 * before["median_px"]
     assert after["median_leg_pct"] <= 1.2
     assert after["thigh_deg"] < 0.6 * before["thigh_deg"]
     assert after["shank_deg"] < 0.6 * before["shank_deg"]
