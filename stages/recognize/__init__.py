@@ -18,7 +18,8 @@ from __future__ import annotations
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
-STAGE_VERSION = 2
+STAGE_VERSION = 3
+"""2: the walker's part widths fitted to the mask; 3: the similarity plot's ticks and titles."""
 PLOT_FILE = "report/recognize_similarity.png"
 
 

@@ -30,7 +30,8 @@ from pipeline.runner import StageContext, StageOutcome, StageSpec
 
 STAGE_VERSION = 4
 """2: hypothesis search (local phase, limb grids) before the refinement; part widths measured
-on the mask and authored as the part meshes."""
+on the mask and authored as the part meshes. 3: part widths capped at 1.5×. 4: brightness
+weight 0.1."""
 
 
 def _read_ahead(items: Iterable, depth: int = 8) -> Iterator:
