@@ -1,0 +1,98 @@
+"""Run one capture stage alone over an existing run directory's lower layers, timed (bench helper).
+
+    python bench/stage_alone.py STAGE RUN VIDEO [--reps N] [--set KEY=VALUE ...] [--max-size PX]
+
+STAGE is preprocess, recognize, track or texture; RUN a finished `walkcap capture` of VIDEO
+(its layers below STAGE, masks and textures are copied to a temporary directory, so RUN is
+not touched). The stage runs N times as the runner runs it (its warm-up imports done first);
+prints wall and CPU seconds per run, their medians and the load average. `--set` overrides a
+field of the stage's config section, e.g. `--set brightness_weight=0.1` for track. With
+WALKCAP_STAGE_OUT=FILE, the last run's layer is written to FILE (and its quality figures to
+FILE.json): `cmp` two of them to check an optimisation changed no output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib
+import json
+import os
+import resource
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+ORDER = ("model", "preprocess", "recognize", "track", "texture")
+
+
+def _cpu_s() -> float:
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("stage", choices=ORDER[1:])
+    ap.add_argument("run", type=Path)
+    ap.add_argument("video", type=Path)
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--max-size", type=int, default=640)
+    args = ap.parse_args(argv)
+
+    from pipeline.capture_config import CaptureConfig
+    from pipeline.frames import FrameSource
+    from pipeline.progress import FrameProgress
+    from pipeline.runner import StageContext, _stage_over, _start_warm_ups
+
+    spec = importlib.import_module(f"stages.{args.stage}").SPEC
+    lower = list(ORDER[:ORDER.index(args.stage)])
+    capture_cfg = CaptureConfig()
+    cfg = getattr(capture_cfg, spec.config_key)
+    overrides = dict(kv.split("=", 1) for kv in args.set)
+    if overrides:
+        cfg = replace(cfg, **{k: type(getattr(cfg, k))(ast.literal_eval(v)) for k, v in overrides.items()})
+    tmp = Path(tempfile.mkdtemp(prefix="walkcap-stage-alone-"))
+    try:
+        (tmp / "layers").mkdir()
+        for name in lower:
+            shutil.copy(args.run / "layers" / f"{name}.usda", tmp / "layers")
+        for sub in ("masks", "textures"):
+            if (args.run / sub).is_dir():
+                shutil.copytree(args.run / sub, tmp / sub)
+        source = FrameSource.open(args.video, tmp / "cache", max_size=args.max_size)
+        _start_warm_ups([spec]).join()
+        walls, cpus = [], []
+        for _ in range(args.reps):
+            stage, layer = _stage_over(tmp, list(reversed(lower)), args.stage, source.fps, source.frame_count)
+            ctx = StageContext(args.stage, source, tmp, stage, layer, cfg, capture_cfg,
+                               lambda label: FrameProgress(label, enabled=False))
+            t0, c0 = time.monotonic(), _cpu_s()
+            outcome = spec.run(ctx)
+            walls.append(time.monotonic() - t0)
+            cpus.append(_cpu_s() - c0)
+        n = source.frame_count
+        wall, cpu = statistics.median(walls), statistics.median(cpus)
+        print(f"{args.stage}: wall {[round(w, 2) for w in walls]} s, median {wall:.2f} s = {n / wall:.1f} fps; "
+              f"CPU median {cpu:.2f} s; load {os.getloadavg()}")
+        out = os.environ.get("WALKCAP_STAGE_OUT")
+        if out:
+            Path(out).write_text(layer.ExportToString())
+            Path(out + ".json").write_text(json.dumps(outcome.quality, indent=1))
+        source.close()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
