@@ -171,8 +171,10 @@ def run(ctx: StageContext) -> StageOutcome:
 
 
 def warm_up() -> None:
-    """Import the stage's cores (~0.2 s): the runner does it beside the stage before this one
-    (pipeline.runner.StageSpec.warm_up)."""
+    """Import the stage's cores (~0.2 s) and scipy.optimize (the mover tracker's assignment,
+    0.3-0.8 s of CPU): the runner does it while the video decodes (pipeline.runner.StageSpec.warm_up)."""
+    import scipy.optimize  # noqa: F401
+
     import stages.preprocess.core  # noqa: F401
 
 

@@ -23,7 +23,6 @@ the number of frames):
 
 from __future__ import annotations
 
-import importlib
 import threading
 import time
 from collections import deque
@@ -278,9 +277,6 @@ def preprocess(
     """All passes (module docstring). `frames()` yields the processing-raster uint8 frames anew
     on every call; `progress(label)` gives a callback per pass. Raises NoWalkerError."""
     bar = progress or (lambda label: None)
-    # scipy.optimize (the mover tracker's assignment; 0.3-0.8 s of CPU to import) is imported
-    # beside the registration, which leaves the second core mostly idle and needs none of it.
-    threading.Thread(target=importlib.import_module, args=("scipy.optimize",), name="warm-scipy", daemon=True).start()
     seconds: dict[str, float] = {}
     clock = time.monotonic()
 
