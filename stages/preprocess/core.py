@@ -102,9 +102,12 @@ def detect_movers(
     cfg: PreprocessConfig,
     write_mask: Callable[[np.ndarray], None],
     progress: Progress | None = None,
-) -> WalkerTrack:
-    """Pass 3: every frame's mover mask (handed to `write_mask`), and the walker chosen among them."""
+) -> tuple[WalkerTrack, list[list]]:
+    """Pass 3: every frame's mover mask (handed to `write_mask`), and the walker chosen among
+    them; also every frame's blobs (`movers.blobs`: a few small records a frame), which pass 4
+    needs again for the same masks."""
     tracker = MoverTracker(fps, cfg.walker)
+    found_blobs: list[list] = []
     n = motion.frame_count
 
     # The background of the last homography seen, with its spread once a second frame shares
@@ -147,6 +150,7 @@ def detect_movers(
         k, future = pending.popleft()
         mask, found = future.result()
         write_mask(mask)
+        found_blobs.append(found)
         tracker.update(k, found, motion.to_reference[k])
         if progress is not None:
             progress(k + 1, n)
@@ -159,19 +163,20 @@ def detect_movers(
                 take_one()
         while pending:
             take_one()
-    return mark_partial_views(tracker.select(n), fps)
+    return mark_partial_views(tracker.select(n), fps), found_blobs
 
 
 def pursue_walker(
     frames: Iterable[np.ndarray],
     mover_masks: Iterable[np.ndarray],
     track: WalkerTrack,
+    mover_blobs: list[list],
     cfg: PreprocessConfig,
     write_mask: Callable[[np.ndarray], None],
     progress: Progress | None = None,
 ) -> tuple[Pursuit, np.ndarray]:
     """Pass 4: the walker's own mask of every frame (to `write_mask`), the head+torso pursuit,
-    and the (T,) mask areas in pixels."""
+    and the (T,) mask areas in pixels. `mover_blobs[k]`: the blobs of mover mask k (pass 3's)."""
     pursuit = HeadTorsoPursuit(track, cfg.pursuit)
     n = len(track.present)
     areas = np.zeros(n, np.int64)
@@ -179,7 +184,7 @@ def pursue_walker(
     def mask_of(k: int, movers: np.ndarray) -> np.ndarray:
         if not track.present[k]:
             return np.zeros_like(movers)
-        return solid_silhouette(walker_mask(movers, blobs(movers, k), track, k),
+        return solid_silhouette(walker_mask(movers, mover_blobs[k], track, k),
                                 cfg.walker.solid_close_frac, cfg.walker.solid_hole_frac)
 
     # The pursuit is sequential; the walker's masks are not: a worker computes them a few
@@ -293,7 +298,7 @@ def preprocess(
     first = build_mosaic(frames(), motion, cfg.mosaic, None, bar("mosaic"), frame_size=size)
     lap("mosaic")
     with masks.movers_writer() as out:
-        track = detect_movers(frames(), motion, first, fps, cfg, out.write, bar("movers"))
+        track, mover_blobs = detect_movers(frames(), motion, first, fps, cfg, out.write, bar("movers"))
     lap("movers")
     if not track.present.any():
         raise NoWalkerError("; ".join(track.notes) or "no walker found")
@@ -304,7 +309,7 @@ def preprocess(
 
     def walker_pass() -> tuple[Pursuit, np.ndarray]:
         with masks.walker_writer() as out:
-            return pursue_walker(frames(), masks.movers_reader(), track, cfg, out.write, pursuit_bar)
+            return pursue_walker(frames(), masks.movers_reader(), track, mover_blobs, cfg, out.write, pursuit_bar)
 
     # The pursuit and the final mosaic read the same inputs and nothing of each other: overlap them.
     with ThreadPoolExecutor(1) as pool:
