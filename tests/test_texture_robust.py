@@ -78,3 +78,24 @@ def test_reweighting_reads_the_shot_once_and_closes_its_spill(monkeypatch):
     with pytest.raises(ValueError, match="masks end"):
         recover_textures(frames, masks[:2], inputs, cfg)
     assert len(spills) == 4 and all(sp._file.closed for sp in spills)  # the plain merge needs none
+
+
+def test_the_merge_does_not_depend_on_how_frames_are_batched(monkeypatch):
+    """The merge works on batches of consecutive frames' samples; each frame's robust weight is
+    its own, whether it shares a batch with others or not (a batch per frame vs one batch)."""
+    from stages.texture import core
+
+    p2w, w2c = _scene(frames=5)
+    frames, masks = _paint(p2w, w2c, np.full((12, 3), 120))
+    frames[1] = np.where(masks[1][..., None], (frames[1] * 0.6).astype(np.uint8), frames[1])
+    frames[3] = np.where(masks[3][..., None], np.minimum(frames[3] * 1.3, 255).astype(np.uint8), frames[3])
+    inputs = _inputs(p2w, w2c)
+    cfg = replace(EXACT, frame_weight_power=4.0, reweight_passes=3)
+    one_batch = recover_textures(frames, masks, inputs, cfg)
+    monkeypatch.setattr(core, "_BATCH_SAMPLES", 1)
+    per_frame = recover_textures(frames, masks, inputs, cfg)
+    assert one_batch.frames_used == per_frame.frames_used
+    assert np.array_equal(one_batch.samples_per_frame, per_frame.samples_per_frame)
+    assert (one_batch.samples_per_frame > 0).sum() == 5
+    for name, tex in one_batch.textures.items():
+        assert np.abs(tex.astype(int) - per_frame.textures[name]).max() <= 1, name

@@ -25,9 +25,10 @@ part in every frame, with the visibility made explicit, and merge:
    remix or a DCC user may turn the walker round.
 
 Streaming: per frame O(texels) work and O(texels) accumulators; nothing in memory grows with
-the shot. The first pass keeps each frame's samples in a temporary file (`_SampleSpill`, ~150 kB
-a frame at 640×360), which the reweighted passes read back: they cost the accumulation only,
-not the projection, the visibility and the decoding of every frame and mask again.
+the shot. The first pass keeps the samples in a temporary file (`_SampleSpill`, 20 bytes a sample:
+~0.6 MB a frame of the real clip at 640×360), which the reweighted passes read back: they cost
+the accumulation only, not the projection, the visibility and the decoding of every frame and
+mask again. The merge takes the samples in batches of consecutive frames (`_SampleBatch`).
 Pure numpy + OpenCV; no pxr.
 """
 
@@ -271,14 +272,58 @@ def _fill_unseen(colour: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return colour[rows, cols]
 
 
+@dataclass(frozen=True)
+class _SampleBatch:
+    """Consecutive frames' samples, concatenated: the merge's unit of work (its numpy calls'
+    fixed costs are paid per batch of ~9 frames of the real clip, not per frame).
+
+    Attributes:
+        frames: (f,) int64 frame indices, ascending.
+        counts: (f,) int64 samples of each frame.
+        idx: (n,) int32 texel indices (a frame's are ascending and distinct).
+        rgb: (n, 3) float32 linear colours.
+        view_weight: (n,) float32 cos(view angle)^view_weight_power.
+    """
+
+    frames: np.ndarray
+    counts: np.ndarray
+    idx: np.ndarray
+    rgb: np.ndarray
+    view_weight: np.ndarray
+
+    @classmethod
+    def of(cls, frames: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]) -> _SampleBatch:
+        return cls(np.array([k for k, *_ in frames], np.int64), np.array([len(i) for _, i, *_ in frames], np.int64),
+                   *(np.concatenate([f[j] for f in frames]) for j in (1, 2, 3)))
+
+
+_BATCH_SAMPLES = 1 << 18
+"""Samples per merge batch (~5 MB): numpy's per-call overhead vanishes, memory stays flat."""
+
+
+def _batches(frames: Iterable[tuple[int, np.ndarray, np.ndarray, np.ndarray]]) -> Iterator[_SampleBatch]:
+    """The frames' (k, idx, rgb, view weight) samples grouped into batches of about
+    _BATCH_SAMPLES."""
+    pending: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+    size = 0
+    for frame in frames:
+        pending.append(frame)
+        size += len(frame[1])
+        if size >= _BATCH_SAMPLES:
+            yield _SampleBatch.of(pending)
+            pending, size = [], 0
+    if pending:
+        yield _SampleBatch.of(pending)
+
+
 class _SampleSpill:
-    """Each frame's samples (frame index, texel indices, linear colours, view cosines) in a
-    temporary file, written by the first merge pass and read back, in order, by the others:
-    memory stays flat in the shot's length and the file is gone when the spill is closed."""
+    """The shot's sample batches in a temporary file, written by the first merge pass and read
+    back, in order, by the others: memory stays flat in the shot's length and the file is gone
+    when the spill is closed."""
 
     def __init__(self) -> None:
         self._file = tempfile.TemporaryFile(prefix="walkcap-texture-")  # noqa: SIM115 (closed by close/__exit__)
-        self.frames = 0
+        self.batches = 0
 
     def __enter__(self) -> Self:
         return self
@@ -286,16 +331,15 @@ class _SampleSpill:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def write(self, k: int, idx: np.ndarray, rgb: np.ndarray, cos: np.ndarray) -> None:
-        for a in (np.array([k], np.int64), idx, rgb, cos):
+    def write(self, batch: _SampleBatch) -> None:
+        for a in (batch.frames, batch.counts, batch.idx, batch.rgb, batch.view_weight):
             np.save(self._file, a, allow_pickle=False)
-        self.frames += 1
+        self.batches += 1
 
-    def read(self) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    def read(self) -> Iterator[_SampleBatch]:
         self._file.seek(0)
-        for _ in range(self.frames):
-            k, idx, rgb, cos = (np.load(self._file, allow_pickle=False) for _ in range(4))
-            yield int(k[0]), idx, rgb, cos
+        for _ in range(self.batches):
+            yield _SampleBatch(*(np.load(self._file, allow_pickle=False) for _ in range(5)))
 
     def close(self) -> None:
         self._file.close()
@@ -323,12 +367,26 @@ def recover_textures(
     n = inputs.frame_count
     texels = _Texels(inputs.atlases)
     passes = 1 + (cfg.reweight_passes if cfg.frame_weight_power > 0 else 0)
-    with _SampleSpill() if passes > 1 else contextlib.nullcontext() as spill:
+    frames_used = np.zeros(len(inputs.atlases), dtype=np.int64)
+    samples = np.zeros(n, dtype=np.int64)
+
+    def first_pass(spill: _SampleSpill | None) -> Iterator[_SampleBatch]:
         observed = _frame_samples_of_shot(iter(frames), None if masks is None else iter(masks), inputs, cfg, texels,
-                                          spill, (lambda k, _t: progress(k, passes * n)) if progress else None)
+                                          (lambda k, _t: progress(k, passes * n)) if progress else None)
+        for batch in _batches(observed):
+            if spill is not None:
+                spill.write(batch)
+            # A frame's idx is ascending and the parts' texels are contiguous: a part has
+            # samples in a frame where its slice of that frame's idx is not empty.
+            for idx in np.split(batch.idx, np.cumsum(batch.counts)[:-1]):
+                frames_used[:] += np.diff(np.searchsorted(idx, texels.offsets)) > 0
+            samples[batch.frames] = batch.counts
+            yield batch
+
+    with _SampleSpill() if passes > 1 else contextlib.nullcontext() as spill:
         mean = None
         for j in range(passes):
-            sums, frames_used, samples = _merge(observed if j == 0 else spill.read(), inputs, cfg, texels, mean)
+            sums = _merge(first_pass(spill) if j == 0 else spill.read(), inputs, cfg, texels, mean)
             mean = sums[1:].T / np.maximum(sums[0], 1e-300)[:, None]
             if progress and j > 0:
                 progress((j + 1) * n, passes * n)
@@ -339,10 +397,10 @@ def recover_textures(
 
 def _frame_samples_of_shot(
     frames: Iterator[np.ndarray], masks: Iterator[np.ndarray] | None, inputs: TextureInputs, cfg: TextureConfig,
-    texels: _Texels, spill: _SampleSpill | None, progress: Callable[[int, int], None] | None,
+    texels: _Texels, progress: Callable[[int, int], None] | None,
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
-    """(frame k, texel indices, linear colours (n, 3) float32, view cosines) of every frame
-    with samples, in order (written to `spill` too, when given); the frames and masks checked."""
+    """(frame k, texel indices (n,) int32, linear colours (n, 3) float32, view weights (n,)
+    float32) of every frame with samples, in order; the frames and masks checked."""
     n = inputs.frame_count
     w, h = inputs.image_size
     cos_min = float(np.cos(np.radians(cfg.max_view_angle_deg)))
@@ -365,49 +423,42 @@ def _frame_samples_of_shot(
         if mask is None or mask.any():  # an empty mask: the walker absent or hidden, nothing to take
             idx, xy, cos = _frame_samples(inputs, texels, k, cfg, cos_min, mask)
             if len(idx):
-                rgb = _bilinear_linear(frame, xy)
-                if spill is not None:
-                    spill.write(k, idx, rgb, cos)
-                yield k, idx, rgb, cos
+                view = (cos.astype(np.float64) ** cfg.view_weight_power).astype(np.float32)
+                yield k, idx.astype(np.int32), _bilinear_linear(frame, xy), view
         if progress:
             progress(k + 1, n)
     if k + 1 != n:
         raise ValueError(f"got {k + 1} frames, the stage describes {n}")
 
 
-def _merge(
-    observed: Iterable[tuple[int, np.ndarray, np.ndarray, np.ndarray]], inputs: TextureInputs, cfg: TextureConfig,
-    texels: _Texels, mean: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One merge pass over the frames' samples: (sums (4, texels): weights, then weight × R, G,
-    B; frames each part got samples from; samples per frame). Given the previous pass's
-    (texels, 3) linear `mean`, each frame's samples also weigh (RMS residual against
-    it)^−frame_weight_power."""
+def _merge(batches: Iterable[_SampleBatch], inputs: TextureInputs, cfg: TextureConfig, texels: _Texels,
+           mean: np.ndarray | None) -> np.ndarray:
+    """One merge pass over the shot's sample batches: sums (4, texels) of the weights, then
+    weight × R, G, B. Given the previous pass's (texels, 3) linear `mean`, each frame's samples
+    also weigh (RMS residual against it)^−frame_weight_power."""
     sums = np.zeros((4, texels.count))
-    frames_used = np.zeros(len(inputs.atlases), dtype=np.int64)
-    samples = np.zeros(inputs.frame_count, dtype=np.int64)
-    for k, idx, rgb, cos in observed:
-        rgb = rgb.astype(np.float64)
-        boost = cfg.anchor_weight if k in inputs.anchor_frames else 1.0
+    anchors = np.fromiter(inputs.anchor_frames, np.int64, len(inputs.anchor_frames))
+    for b in batches:
+        rgb = b.rgb.astype(np.float64)
+        boost = np.where(np.isin(b.frames, anchors), cfg.anchor_weight, 1.0)
         if mean is not None:
             # A frame whose walker departs from the merged texture as a whole (its pose
             # misregistered, the light on her changed) counts less: the texture then fits
             # the frames that agree with each other instead of smearing towards the odd ones.
-            rms = np.sqrt(np.mean(np.sum((rgb - mean[idx]) ** 2, axis=1)))
+            d = np.take(mean, b.idx, axis=0)  # take: several times faster than mean[b.idx]
+            d -= rgb
+            d *= d
+            sq = d[:, 0] + d[:, 1] + d[:, 2]  # faster than d.sum(axis=1) over 3 columns
+            starts = np.concatenate([[0], np.cumsum(b.counts)[:-1]])
+            rms = np.sqrt(np.add.reduceat(sq, starts) / b.counts)
             boost /= (rms + _RMS_FLOOR) ** cfg.frame_weight_power
-        wgt = boost * cos.astype(np.float64) ** cfg.view_weight_power
-        # A frame gives a texel at most one sample (idx has no repeats): each sum grows by
-        # exactly this frame's term, and only this frame's texels are touched.
-        # (One channel at a time: numpy's 1-D fancy add is several times faster than the 2-D
-        # one, and each element gets the same single addition.)
-        sums[0, idx] += wgt
+        wgt = np.repeat(boost, b.counts) * b.view_weight
+        # A frame gives a texel at most one sample, so each sum grows by one term per frame
+        # that sees the texel, in frame order.
+        sums[0] += np.bincount(b.idx, wgt, minlength=texels.count)
         for c in range(3):
-            sums[1 + c, idx] += wgt * rgb[:, c]
-        # idx is ascending and the parts' texels are contiguous: a part has samples where
-        # its slice of idx is not empty.
-        frames_used += np.diff(np.searchsorted(idx, texels.offsets)) > 0
-        samples[k] = len(idx)
-    return sums, frames_used, samples
+            sums[1 + c] += np.bincount(b.idx, wgt * rgb[:, c], minlength=texels.count)
+    return sums
 
 
 def _finish(inputs: TextureInputs, cfg: TextureConfig, texels: _Texels, weight: np.ndarray, colour_sum: np.ndarray,
