@@ -75,6 +75,12 @@ def _srgb8_lut() -> np.ndarray:
     return _tables()["decode"]
 
 
+def srgb8_thresholds() -> np.ndarray:
+    """(255,) float64: entry c - 1 is the smallest float64 in [0, 1] that `linear_to_srgb8`
+    encodes to a code ≥ c (colour-science's, stored)."""
+    return _tables()["thresholds"]
+
+
 def linear16_to_srgb8_table() -> np.ndarray:
     """(65536,) uint8: entry k is `linear_to_srgb8(k / 65535)` (an encode of linear values held
     as uint16 × 65535 is one gather)."""
@@ -106,7 +112,7 @@ def linear_to_srgb8(values: np.ndarray) -> np.ndarray:
     the number of thresholds at or below it, the same code for every float (NaN gives 0, as
     the cast of colour-science's NaN does)."""
     x = np.asarray(values, dtype=np.float64)
-    code = np.searchsorted(_tables()["thresholds"], np.clip(x, 0.0, 1.0), side="right").astype(np.uint8)
+    code = np.searchsorted(srgb8_thresholds(), np.clip(x, 0.0, 1.0), side="right").astype(np.uint8)
     nan = np.isnan(x)
     if nan.any():
         code[nan] = 0

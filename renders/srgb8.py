@@ -10,9 +10,10 @@ spans more than one code step) and corrects the guess by one comparison with the
 above it: ~5 ms per frame, and identical to `linear_to_srgb8` for every float32 input
 (tests/test_render_srgb8.py checks every threshold and its neighbours against colour-science).
 
-The thresholds are found here by bisection over float32 bit patterns of the standard's
-formula evaluated the way colour-science does (float64, then float32, ×255, round half to
-even), so this module imports neither colour-science nor anything heavy.
+The thresholds are `pipeline.colourspace`'s stored float64 decision thresholds (colour-science's,
+found once by bisection) rounded up to float32: a float32 value is at or above a float64
+threshold exactly when it is at or above the smallest float32 that is, so this module imports
+neither colour-science nor anything heavy.
 """
 
 from __future__ import annotations
@@ -21,29 +22,15 @@ from functools import lru_cache
 
 import numpy as np
 
-_ONE_BITS = int(np.float32(1.0).view(np.int32))
+from pipeline.colourspace import srgb8_thresholds
 
 
-def _encode_reference(linear: np.ndarray) -> np.ndarray:
-    """The sRGB encode as `pipeline.colourspace.linear_to_srgb8` computes it (float32 in, uint8 out)."""
-    x = np.clip(np.asarray(linear, dtype=np.float32), 0.0, 1.0).astype(np.float64)
-    v = np.where(x <= 0.0031308, x * 12.92, 1.055 * x ** (1 / 2.4) - 0.055).astype(np.float32)
-    return np.clip(np.rint(v * 255.0), 0, 255).astype(np.uint8)
-
-
-def code_thresholds(encode=_encode_reference) -> np.ndarray:
-    """(255,) float32: entry c-1 is the smallest float32 in [0, 1] that `encode` maps to a code ≥ c
-    (`encode`: a monotone float32 → uint8 sRGB encode; by default the standard's, as colour-science
-    computes it)."""
-    codes = np.arange(1, 256)
-    lo = np.zeros(255, np.int64)  # encode(lo) < c ≤ encode(hi), over float32 bit patterns
-    hi = np.full(255, _ONE_BITS, np.int64)
-    while (hi - lo > 1).any():
-        mid = (lo + hi) // 2
-        up = encode(mid.astype(np.int32).view(np.float32)).astype(np.int64) >= codes
-        hi = np.where(up, mid, hi)
-        lo = np.where(up, lo, mid)
-    return hi.astype(np.int32).view(np.float32)
+def code_thresholds() -> np.ndarray:
+    """(255,) float32: entry c-1 is the smallest float32 that `pipeline.colourspace.linear_to_srgb8`
+    maps to a code ≥ c."""
+    t64 = srgb8_thresholds()
+    t32 = t64.astype(np.float32)
+    return np.where(t32 < t64, np.nextafter(t32, np.float32(np.inf)), t32)
 
 
 @lru_cache(maxsize=1)
