@@ -76,6 +76,10 @@ class RegistrationConfig:
     """Most keyframe pixels (strongest gradient, one per grid cell) used per keyframe."""
     direct_iterations: int = 6
     """Most Gauss-Newton iterations of the direct refinement."""
+    direct_converge_px: float = 0.02
+    """The direct refinement stops when an iteration moves the frame's corners by less than
+    this (px): a fifth of a static real clip's jitter; from 0.005 it saves a quarter of the
+    iterations (the estimates move by 0.004 px median, 0.02 px at most there)."""
     direct_max_change_px: float = 3.0
     """A direct refinement that moves a frame corner by more than this from the feature-based
     estimate is rejected (it diverged, e.g. on a frame dominated by movers)."""
@@ -89,6 +93,9 @@ class RegistrationConfig:
     and the frames beyond `far_magnification`."""
     dense_iterations: int = 12
     """Most Gauss-Newton iterations of the dense refinements."""
+    dense_converge_px: float = 0.005
+    """Convergence of the dense refinements (as `direct_converge_px`): these carry the far
+    frames and the keyframe chain, where 0.02 doubled the synthetic pan's worst frame-0 error."""
     far_magnification: float = 2.0
     """A frame whose pixels stretch to more than this many frame-0 pixels somewhere (a wide
     pan, a zoom-out) is refined with the dense pixel set: its error is magnified as much in

@@ -246,9 +246,11 @@ class _Direct:
         return out.astype(np.float64)
 
     def refine(
-        self, stack: np.ndarray, ref_to_frame: np.ndarray, keyframes: list[_Keyframe], iterations: int
+        self, stack: np.ndarray, ref_to_frame: np.ndarray, keyframes: list[_Keyframe], iterations: int,
+        converged_px: float,
     ) -> tuple[np.ndarray, float, int] | None:
         """Refine ref→frame; returns (ref→frame, robust residual sigma, pixels used) or None.
+        It stops when an iteration moves the frame's corners by less than `converged_px`.
 
         `stack` is the frame's (H, W, 3) float32 [blurred luma, d/dx, d/dy]. The normal
         equations are assembled per keyframe in blocks (8 shared geometric unknowns, 2
@@ -336,7 +338,7 @@ class _Direct:
             seen_new = _apply(np.linalg.inv(b_new), rect)
             move = float(np.max(np.linalg.norm(seen_new - seen, axis=1)))
             b, seen = b_new, seen_new
-            if move < 5e-3:
+            if move < converged_px:
                 break
         return b, float(sigma), used
 
@@ -680,13 +682,13 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray
         if ov < cfg.direct_secondary_overlap:
             # Near a hand-off the frame also sees other keyframes: tie it to them as well.
             kfs += [q for ovq, q in reg.best_keyframes(h_k, cfg.direct_keyframes - 1, exclude=kf) if ovq > 0.3]
-        iterations = cfg.direct_iterations
+        iterations, converged = cfg.direct_iterations, cfg.direct_converge_px
         if _magnification(h_k, w, h) > cfg.far_magnification:
             # Far along a pan one of this frame's pixels spans several of frame 0's: its error
             # is magnified as much in the mapping to frame 0, so it gets the dense pixel set.
             kfs = [reg.dense_view(q) for q in kfs]
-            iterations = cfg.dense_iterations
-        out = reg.direct.refine(stack, np.linalg.inv(h_k), kfs, iterations)
+            iterations, converged = cfg.dense_iterations, cfg.dense_converge_px
+        out = reg.direct.refine(stack, np.linalg.inv(h_k), kfs, iterations, converged)
         if out is not None:
             h_d = _normalise(np.linalg.inv(out[0]))
             # The intensity fit must stay consistent with the robust feature inliers: a
@@ -750,7 +752,8 @@ def _adjust_keyframes(reg: _Registrar) -> dict[int, np.ndarray]:
                 # Treat kj as the frame and ki as its keyframe, in ki's own coordinates. The
                 # chain's accuracy is these few pair measurements: they get the dense pixel set.
                 local = replace(reg.dense_view(ki), to_reference=np.eye(3))
-                out = reg.direct.refine(stacks[kj.frame], np.linalg.inv(m), [local], cfg.dense_iterations)
+                out = reg.direct.refine(stacks[kj.frame], np.linalg.inv(m), [local], cfg.dense_iterations,
+                                        cfg.dense_converge_px)
                 if out is not None:
                     md = _normalise(np.linalg.inv(out[0]))
                     if corner_motion(md, m, w, h) <= cfg.direct_max_change_px:
