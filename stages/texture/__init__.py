@@ -26,6 +26,7 @@ def run(ctx: StageContext) -> StageOutcome:
     from pipeline.errors import BadInputError
     from pipeline.images import write_rgb8
     from pipeline.mask_video import iter_stage_masks
+    from pipeline.read_ahead import read_ahead
     from pipeline.usd.prims import WALKER_MASKS
     from stages.texture.config import TextureConfig
     from stages.texture.core import recover_textures
@@ -44,17 +45,23 @@ def run(ctx: StageContext) -> StageOutcome:
     mask_path = ctx.run_dir / WALKER_MASKS
     masks = None
     if mask_path.is_file():
-        masks = iter_stage_masks(mask_path, source.size)
+        masks = read_ahead(iter_stage_masks(mask_path, source.size), name="texture-masks")
     else:
         warnings.append(f"no walker masks at {WALKER_MASKS}: textures sampled wherever the model is "
                         "(a pose error paints the background onto the walker)")
+    # The frames and masks are read by threads of their own (cache reads and FFmpeg decoding
+    # release the GIL), ahead of the sampling.
+    frames = read_ahead(source.frames(), name="texture-frames")
     bar = ctx.progress("texture")
     try:
-        result = recover_textures(source.frames(), masks, inputs, cfg, progress=bar.update)
+        result = recover_textures(frames, masks, inputs, cfg, progress=bar.update)
     except ValueError as exc:
         raise BadInputError(f"texture: {exc}") from None
     finally:
         bar.close()
+        frames.close()
+        if masks is not None:
+            masks.close()
     (ctx.run_dir / "textures").mkdir(exist_ok=True)
     files = []
     for name, image in result.textures.items():
