@@ -21,7 +21,8 @@ from pipeline.runner import StageContext, StageOutcome, StageSpec
 from pipeline.usd.prims import MOVER_MASKS, WALKER_MASKS
 
 STAGE_VERSION = 5
-"""5: the direct refinement of each frame stops at 0.02 px (was 0.005; the dense ones keep it)."""
+"""5: the direct refinement of each frame stops at 0.02 px (was 0.005; the dense ones keep it)
+and starts from the motion prediction where the features agree with it."""
 BACKGROUND_FILE = "textures/background.png"
 MOVERS_FILE = MOVER_MASKS
 WALKER_FILE = WALKER_MASKS

@@ -80,6 +80,9 @@ class RegistrationConfig:
     """The direct refinement stops when an iteration moves the frame's corners by less than
     this (px): a fifth of a static real clip's jitter; from 0.005 it saves a quarter of the
     iterations (the estimates move by 0.004 px median, 0.02 px at most there)."""
+    direct_start_agreement_px: float = 0.5
+    """The direct refinement starts from the motion prediction instead of the features'
+    estimate when the two agree within this (px at the frame corners)."""
     direct_max_change_px: float = 3.0
     """A direct refinement that moves a frame corner by more than this from the feature-based
     estimate is rejected (it diverged, e.g. on a frame dominated by movers)."""

@@ -688,7 +688,11 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray
             # is magnified as much in the mapping to frame 0, so it gets the dense pixel set.
             kfs = [reg.dense_view(q) for q in kfs]
             iterations, converged = cfg.dense_iterations, cfg.dense_converge_px
-        out = reg.direct.refine(stack, np.linalg.inv(h_k), kfs, iterations, converged)
+        # Start from the motion prediction where the features agree with it: it carries the
+        # last frames' refined estimates, while the features' jitter by tenths of a pixel, so
+        # fewer iterations are left to do (a static real clip: 2.7 a frame instead of 3.6).
+        start = pred if corner_motion(pred, h_k, w, h) < cfg.direct_start_agreement_px else h_k
+        out = reg.direct.refine(stack, np.linalg.inv(start), kfs, iterations, converged)
         if out is not None:
             h_d = _normalise(np.linalg.inv(out[0]))
             # The intensity fit must stay consistent with the robust feature inliers: a
