@@ -29,6 +29,7 @@ def run(ctx: StageContext) -> StageOutcome:
 
     from pipeline.errors import BadInputError
     from pipeline.mask_video import iter_stage_masks
+    from pipeline.read_ahead import read_ahead
     from pipeline.usd.prims import WALKER_MASKS
     from schemas.gait import load_gait_prior
     from stages.recognize.config import RecognizeConfig
@@ -50,18 +51,23 @@ def run(ctx: StageContext) -> StageOutcome:
     masks = None
     if cfg.use_masks:
         if mask_path.is_file():
-            masks = iter_stage_masks(mask_path, source.size)
+            masks = read_ahead(iter_stage_masks(mask_path, source.size), name="recognize-masks")
         else:
             warnings.append(f"no walker masks at {WALKER_MASKS}: data edges are taken inside the model walkers' "
                             "support region instead (more clutter)")
+    # Frames and masks read by threads of their own, ahead of the matching (pipeline.read_ahead).
+    frames = read_ahead(source.frames(), name="recognize-frames")
     bar = ctx.progress("recognize")
     try:
-        result = recognize(source.frames(), inputs.geometry, inputs.body, load_gait_prior(), inputs.fps, cfg,
+        result = recognize(frames, inputs.geometry, inputs.body, load_gait_prior(), inputs.fps, cfg,
                            masks=masks, progress=bar.update)
     except ValueError as exc:
         raise BadInputError(f"recognize: {exc}") from None
     finally:
         bar.close()
+        frames.close()
+        if masks is not None:
+            masks.close()
     author_recognize_layer(ctx.stage, inputs, result)
     write_similarity_plot(ctx.run_dir / PLOT_FILE, result)
     fit = result.fit
