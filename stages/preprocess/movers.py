@@ -218,9 +218,9 @@ def _coarse_regions(mask: np.ndarray, min_area: int = 1) -> list[tuple[int, int,
     coarse = (cv2.resize(m8, (wc, hc), interpolation=cv2.INTER_AREA) > 0).view(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(coarse, connectivity=8)
     out = []
-    for j in range(1, n):
-        if stats[j, cv2.CC_STAT_AREA] * f * f < min_area:
-            continue
+    # Selected in one vectorised test: a noisy low-threshold mask has thousands of one-cell
+    # coarse regions a frame, and a Python test each was half of the mask's cost.
+    for j in np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * (f * f) >= min_area) + 1:
         cx, cy, cw, ch = (int(v) for v in stats[j, :4])
         x0, y0, x1, y1 = cx * f, cy * f, min(w, (cx + cw) * f), min(h, (cy + ch) * f)
         own = np.repeat(np.repeat(labels[cy:cy + ch, cx:cx + cw] == j, f, axis=0), f, axis=1)
