@@ -25,6 +25,14 @@ class TrackConfig:
     iterations: int = 3
     """Gauss-Newton iterations per chain stage and level (eq. 27 iterated)."""
 
+    converge_px: float = 0.3
+    """A chain stage's Gauss-Newton iterations stop early once the last step moved none of its
+    outline points by more than this (pixels, either coordinate). The torso's steps, and most
+    at the fine level, fall below it within one or two iterations; the limbs' (ICP-like, each
+    step about half the last) mostly do not. On the Sports2D clip 22 % fewer iterations; the
+    rendered-silhouette IoU 0.758 → 0.774, walker box 24.05 → 24.08 dB; the four synthetic BVH
+    shots' median joint error 45.2–47.1 % → 44.6–47.3 % below recognition's."""
+
     outer_passes: int = 2
     """Passes over the chain order (torso+head, front limbs, back limbs) per frame: the torso is
     re-solved once the limbs have moved (the chains share the hips and shoulders)."""

@@ -403,16 +403,17 @@ def track_frame(
                 moves_all = bool(active[2])  # the torso angle (and the root) carry every chain
                 if pairing and not moves_all:
                     # Only this stage's chains move: the other boundary points' distances to the
-                    # contour are measured once, and each iteration needs a tree of the moving
-                    # ones only (a contour point pairs when its nearest moving point is nearer
-                    # than every other, and within reach).
+                    # contour are measured once per contour point (when it first comes within
+                    # reach of the moving ones; NaN until then), and each iteration needs a tree
+                    # of the moving ones only (a contour point pairs when its nearest moving point
+                    # is nearer than every other, and within reach).
                     moving = pos_o[cand] >= 0
                     cand_m, cand_f = cand[moving], cand[~moving]
-                    d_fixed = np.full(len(maps.contour), np.inf)
-                    if len(cand_f):
-                        d_fixed = cKDTree(x_out[:, cand_f].T).query(maps.contour, distance_upper_bound=cfg.max_contour_px)[0]
+                    d_fixed = np.full(len(maps.contour), np.inf if len(cand_f) == 0 else np.nan)
+                    tree_f = cKDTree(x_out[:, cand_f].T) if len(cand_f) else None
                 joints_p = idx[idx >= 2]
                 roots_p = idx[idx < 2]
+                x_prev = None
                 for _ in range(cfg.iterations):
                     ne = NormalEquations(len(idx))
                     pose = chain_pose(q, body)
@@ -425,6 +426,12 @@ def track_frame(
                         p_act = kernel.plane(pose, o_act)
                         x_act, d_act = kernel.project(o_act.h, p_act)
                         x_out[:, act_o] = x_act
+                    # Converged: the last step moved none of these chains' outline points by
+                    # more than converge_px (the torso's steps, and most steps at the fine
+                    # level, shrink to a fraction of a pixel within one or two iterations).
+                    if x_prev is not None and np.max(np.abs(x_act - x_prev)) < cfg.converge_px:
+                        break
+                    x_prev = x_act
                     j_act = kernel.jacobian(p_act, d_act, pose, cols, anc_o)
                     if pairing:
                         # Correspondences (mask contour → nearest silhouette outline point),
@@ -435,10 +442,23 @@ def track_frame(
                             s_idx = cand[nn]
                             pair = (dist <= cfg.max_contour_px) & (pos_o[s_idx] >= 0)
                         elif len(cand_m):
-                            dist, nn = cKDTree(x_out[:, cand_m].T).query(maps.contour, distance_upper_bound=cfg.max_contour_px)
-                            pair = (dist <= cfg.max_contour_px) & (dist < d_fixed)
-                            s_idx = np.zeros(len(nn), dtype=np.int64)
-                            s_idx[pair] = cand_m[nn[pair]]
+                            # Only contour points within reach of the moving points' bounding box
+                            # can pair with them: the others are not queried (the same pairs).
+                            x_m = x_out[:, cand_m]
+                            lo = x_m.min(axis=1) - cfg.max_contour_px
+                            hi = x_m.max(axis=1) + cfg.max_contour_px
+                            near = np.flatnonzero((maps.contour[:, 0] >= lo[0]) & (maps.contour[:, 0] <= hi[0])
+                                                  & (maps.contour[:, 1] >= lo[1]) & (maps.contour[:, 1] <= hi[1]))
+                            pair = np.zeros(len(maps.contour), dtype=bool)
+                            s_idx = np.zeros(len(maps.contour), dtype=np.int64)
+                            if len(near):
+                                need = near[np.isnan(d_fixed[near])]
+                                if len(need):
+                                    d_fixed[need] = tree_f.query(maps.contour[need], distance_upper_bound=cfg.max_contour_px)[0]
+                                dist, nn = cKDTree(x_m.T).query(maps.contour[near], distance_upper_bound=cfg.max_contour_px)
+                                ok = (dist <= cfg.max_contour_px) & (dist < d_fixed[near])
+                                pair[near[ok]] = True
+                                s_idx[near[ok]] = cand_m[nn[ok]]
                         else:
                             pair = np.zeros(len(maps.contour), dtype=bool)
                     if use_int and len(m_int):
@@ -482,8 +502,6 @@ def track_frame(
                             ne.add_prior(at, q[roots_p] - prev_root[roots_p], np.full(len(roots_p), cfg.root_smooth_m))
                     dq = ne.step()
                     q = bounded_update(q, dq, active, model.step_limit, model.lower, model.upper)
-                    if np.max(np.abs(dq)) < 1e-4:
-                        break
                 if after_torso is not None:
                     q = after_torso(q)
                     after_torso = None
