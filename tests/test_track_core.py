@@ -149,7 +149,10 @@ def test_gauss_newton_recovers_a_known_knee_and_hip_angle(silhouette):
     cam = _camera(distance=3.0)
     h_parts = _homographies(cam)[0][PART_CHAIN]
     cfg = TrackConfig(brightness_weight=0.0 if silhouette else 1.0, silhouette_weight=1.0 if silhouette else 0.0,
-                      iterations=8, prior_sigma_deg=(1e3,) * 12, smooth_sigma_deg=1e3)
+                      iterations=8, fine_passes=2, prior_sigma_deg=(1e3,) * 12, smooth_sigma_deg=1e3)
+    # Two passes at the fine level too (the budget this test was written for): on brightness
+    # alone the blurred level first takes the knee ~20° the wrong way, and the fine level needs
+    # more than 8 iterations to bring it back (one fine pass ends 9° off).
     truth = np.concatenate([[0.0, 0.0], load_gait_prior().theta(np.array([0.3]))[0]])
     model = build_model(BODY, 1, 130.0, cfg)
     img, mask = _render(model, truth, h_parts, (cam.width, cam.height))

@@ -28,10 +28,11 @@ from collections.abc import Iterable, Iterator
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
-STAGE_VERSION = 5
+STAGE_VERSION = 6
 """2: hypothesis search (local phase, limb grids) before the refinement; part widths measured
 on the mask and authored as the part meshes. 3: part widths capped at 1.5×. 4: brightness
-weight 0.1. 5: Gauss-Newton stops once a step moves no outline point by 0.3 px."""
+weight 0.1. 5: Gauss-Newton stops once a step moves no outline point by 0.3 px. 6: one pass over the
+chains at the finest level."""
 
 
 def _read_ahead(items: Iterable, depth: int = 8) -> Iterator:

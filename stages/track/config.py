@@ -34,8 +34,16 @@ class TrackConfig:
     shots' median joint error 45.2–47.1 % → 44.6–47.3 % below recognition's."""
 
     outer_passes: int = 2
-    """Passes over the chain order (torso+head, front limbs, back limbs) per frame: the torso is
-    re-solved once the limbs have moved (the chains share the hips and shoulders)."""
+    """Passes over the chain order (torso+head, front limbs, back limbs) per frame at each coarse
+    level (level ≥ 1): the torso is re-solved once the limbs have moved (the chains share the
+    hips and shoulders)."""
+
+    fine_passes: int = 1
+    """The same at the finest level (level 0), which starts from the coarse levels' pose: there
+    the torso has settled (its steps are a tenth of a pixel) and one pass refines the limbs.
+    2 → 1 on the Sports2D clip: walker box 24.08 → 24.10 dB, rendered-silhouette IoU 0.774 →
+    0.760, a sixth less CPU; the four synthetic BVH shots' median joint error 44.6–47.3 % →
+    43.0–47.6 % below recognition's."""
 
     sample_spacing_px: float = 1.5
     """Spacing of the sample points on and inside each part, in pixels at the shot's median
@@ -230,8 +238,8 @@ class TrackConfig:
             raise ValueError(f"robust {self.robust!r}; valid: {', '.join(ROBUST_LOSSES)}")
         if self.template_refresh not in TEMPLATE_REFRESH:
             raise ValueError(f"template_refresh {self.template_refresh!r}; valid: {', '.join(TEMPLATE_REFRESH)}")
-        if self.levels < 1 or self.iterations < 1 or self.outer_passes < 1:
-            raise ValueError("levels, iterations and outer_passes must be >= 1")
+        if self.levels < 1 or self.iterations < 1 or self.outer_passes < 1 or self.fine_passes < 1:
+            raise ValueError("levels, iterations, outer_passes and fine_passes must be >= 1")
         if len(self.prior_sigma_deg) != 12 or min(self.prior_sigma_deg) <= 0:
             raise ValueError("prior_sigma_deg needs 12 positive values (joint order)")
         if len(self.joint_limits_deg) != 12 or any(lo >= hi for lo, hi in self.joint_limits_deg):

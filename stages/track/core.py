@@ -25,8 +25,9 @@ Per frame k, in order (the paper tracks frame to frame from the anchor A_1 on):
      misses pulls the model out, and a model limb outside the mask is pulled in);
    - priors: θ towards the prior mean (σ per joint), the deviation from it towards the
      previous frame's, the torso-centre correction towards 0 and towards the previous frame's;
-   robust IRLS weights (Huber or Tukey), bounded steps, joint limits. `outer_passes` repeats
-   the chain order so the torso sees the limbs' final pose.
+   robust IRLS weights (Huber or Tukey), bounded steps, joint limits, and an early stop once a
+   step moves no outline point by `converge_px`. `outer_passes` repeats the chain order at the
+   coarse levels so the torso sees the limbs' pose (`fine_passes` at the finest level).
 5. Templates of the visible interior points are refreshed from the final pose; the model
    silhouette is rasterised (raster) for the frame's IoU with the mask and the outline's RMS
    distance to it (the per-frame residual); the parts' widths are measured against the mask
@@ -371,7 +372,7 @@ def track_frame(
     for level in reversed(range(cfg.levels)):
         inten = maps.intensity[level]
         sigma_i = None
-        for _ in range(cfg.outer_passes):
+        for _ in range(cfg.outer_passes if level else cfg.fine_passes):
             for active, (sel_i, i_stage, nearer, act_o, o_act) in zip(model.stages, geo.stage_points):
                 # Visibility (which interior points are hidden, which outline points are on the
                 # union silhouette) changes slowly with the pose: once per chain stage, after the
