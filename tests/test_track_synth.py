@@ -133,7 +133,7 @@ def test_tracking_beats_recognition_on_bvh_walks(case, shot_root, shared_data):
     after = errors(projected_joints(tracked), truth) | end_errors(projected_ends(tracked), truth_ends)
     print(f"\n{case_name(case)} recognize {before}\n{case_name(case)} track     {after}")
     # Joint error (every joint, every frame) at least 40 % lower than recognition's (the
-    # issue's bar), by the mean and by the median (measured 45-47 % lower); the median within
+    # issue's bar), by the mean and by the median (measured 43-48 % lower by the median, 49-61 % by the mean, at 12123dd); the median within
     # its 1.5 % of the leg with room; the leg angles clearly better and within 3°, the upper
     # arms within 3° (the issue allows 5°).
     assert after["mean_px"] < 0.6 * before["mean_px"]
@@ -143,7 +143,7 @@ def test_tracking_beats_recognition_on_bvh_walks(case, shot_root, shared_data):
     assert after["shank_deg"] < 0.6 * before["shank_deg"]
     assert after["thigh_deg"] <= 3.0 and after["shank_deg"] <= 3.0
     assert after["upper_arm_deg"] < 0.6 * before["upper_arm_deg"] and after["upper_arm_deg"] <= 3.0
-    # Forearms and feet: the issue allows 5° (measured 2.0-2.7° and 3.0-3.4°; recognition 7-11°).
+    # Forearms and feet: the issue allows 5° (measured 1.9-2.3° and 2.7-3.5° at 12123dd; recognition 7-11°).
     assert after["forearm_deg"] <= 5.0 and after["forearm_deg"] < 0.6 * before["forearm_deg"]
     assert after["foot_deg"] <= 5.0 and after["foot_deg"] < 0.6 * before["foot_deg"]
     # The truth walker has the body model's widths: the measured ones stay near 1.
