@@ -22,10 +22,6 @@ pure pipeline), `usd` (the stage's USD edge).
 
 from __future__ import annotations
 
-import queue
-import threading
-from collections.abc import Iterable, Iterator
-
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
 STAGE_VERSION = 6
@@ -35,61 +31,13 @@ weight 0.1. 5: Gauss-Newton stops once a step moves no outline point by 0.3 px. 
 chains at the finest level."""
 
 
-def _read_ahead(items: Iterable, depth: int = 8) -> Iterator:
-    """`items`, produced by a thread of their own at most `depth` ahead of the consumer.
-
-    The walker masks are a video: decoding them (FFmpeg, without the GIL) overlaps the
-    tracking on the other core instead of adding to it. Memory stays `depth` masks; an error
-    in the producer is raised here, and leaving early stops the producer.
-    """
-    out: queue.Queue = queue.Queue(depth)
-    stop = threading.Event()
-    end = object()
-
-    def put(entry) -> bool:
-        while not stop.is_set():
-            try:
-                out.put(entry, timeout=0.1)
-                return True
-            except queue.Full:
-                continue
-        return False
-
-    def produce() -> None:
-        it = iter(items)
-        try:
-            for item in it:
-                if not put((item, None)):
-                    return
-            put((end, None))
-        except BaseException as err:  # noqa: BLE001 (any error: raised in the consumer's thread)
-            put((end, err))
-        finally:
-            close = getattr(it, "close", None)
-            if close is not None:
-                close()
-
-    thread = threading.Thread(target=produce, name="track-read-ahead", daemon=True)
-    thread.start()
-    try:
-        while True:
-            item, err = out.get()
-            if err is not None:
-                raise err
-            if item is end:
-                return
-            yield item
-    finally:
-        stop.set()
-        thread.join()
-
-
 def run(ctx: StageContext) -> StageOutcome:
     """Track the walker in `ctx.source` and author this stage's layer into `ctx.stage`."""
     import numpy as np
 
     from pipeline.errors import BadInputError
     from pipeline.mask_video import iter_stage_masks
+    from pipeline.read_ahead import read_ahead
     from pipeline.usd.prims import WALKER_MASKS
     from stages.track.config import TrackConfig
     from stages.track.core import track
@@ -104,16 +52,22 @@ def run(ctx: StageContext) -> StageOutcome:
     mask_path = ctx.run_dir / WALKER_MASKS
     masks = None
     if mask_path.is_file():
-        masks = _read_ahead(iter_stage_masks(mask_path, source.size))
+        masks = read_ahead(iter_stage_masks(mask_path, source.size), name="track-masks")
     else:
         warnings.append(f"no walker masks at {WALKER_MASKS}: tracking on brightness alone (it drifts)")
+    # Frames and masks read by threads of their own (the mask video's decoding and the cache
+    # reads release the GIL), ahead of the tracking on the other core.
+    frames = read_ahead(source.frames(), name="track-frames")
     bar = ctx.progress("track")
     try:
-        result = track(source.frames(), masks, inputs.core, cfg, progress=bar.update)
+        result = track(frames, masks, inputs.core, cfg, progress=bar.update)
     except ValueError as exc:
         raise BadInputError(f"track: {exc}") from None
     finally:
         bar.close()
+        frames.close()
+        if masks is not None:
+            masks.close()
     author_track_layer(ctx.stage, inputs, result)
     warnings.extend(result.notes)
     t = result.tracked
