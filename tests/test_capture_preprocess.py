@@ -355,24 +355,93 @@ def test_sports2d_background_plate_psnr(sports2d_capture):
     assert np.median(values) >= 30.0, np.median(values)
 
 
-@pytest.mark.slow
-@pytest.mark.realdata
-def test_virtual_pan_zoom_camera_from_the_usd(shared_data, tmp_path_factory):
+def virtual_capture(shared_data, root: Path, follow: bool = False) -> tuple[dict, np.ndarray]:
+    """The virtual pan-zoom (`follow`: the window framing the woman whole) encoded and captured
+    into root/capture: run.json's dict and the frame k → frame 0 truth."""
     from pipeline.video import VideoWriter
-    from tests.support.truth import background_homographies
     from tests.test_preprocess_registration import virtual_pan_zoom
 
-    root = tmp_path_factory.mktemp("virtual")
-    frames, truth = virtual_pan_zoom(shared_data)
+    frames, truth = virtual_pan_zoom(shared_data, follow=follow)
     path = root / "virtual.mp4"
     with VideoWriter(path, 640, 360, 30, crf=18) as vw:
         for f in frames():
             vw.write(f)
-    run = capture_preprocess(path, root / "capture")
+    return capture_preprocess(path, root / "capture"), truth
+
+
+def check_virtual_camera(root: Path, run: dict, truth: np.ndarray, label: str) -> None:
+    from tests.support.truth import background_homographies
+
     est = background_homographies(root / "capture" / "walker.usda")
     e0, ek = corner_errors(est, truth, 640, 360)
-    print(f"\n[virtual pan-zoom 640x360] corner error frame-0 px: median {np.median(e0):.3f} max {e0.max():.3f} "
+    print(f"\n[{label} 640x360] corner error frame-0 px: median {np.median(e0):.3f} max {e0.max():.3f} "
           f"(frame {e0.argmax()}); frame-k px: median {np.median(ek):.3f} max {ek.max():.3f}; "
           f"{run['stages']['preprocess']['notes']}")
     assert np.median(e0) <= 0.5, np.median(e0)
     assert e0.max() <= 2.0, e0.max()
+
+
+@pytest.mark.slow
+@pytest.mark.realdata
+def test_virtual_pan_zoom_camera_from_the_usd(shared_data, tmp_path_factory):
+    root = tmp_path_factory.mktemp("virtual")
+    run, truth = virtual_capture(shared_data, root)
+    check_virtual_camera(root, run, truth, "virtual pan-zoom")
+
+
+WOMAN_Y = (180.0, 350.0)
+"""The woman's head and feet on the static clip's 640×360 raster (her keyed boxes are x only)."""
+
+
+@pytest.mark.slow
+@pytest.mark.realdata
+def test_virtual_follow_camera_walker_is_the_woman(shared_data, tmp_path_factory):
+    """Under a moving camera that frames her whole the walker is the woman too: each mask's
+    centroid, taken back through the window onto the static clip's 640×360 raster (the keyed
+    boxes'), is on her wherever the window shows her whole (1.3 of her keyed widths inside it,
+    head to feet), never on the man. (The registration clip's tighter window cuts her at the
+    hips in every frame: a walker never seen whole cannot be placed.)"""
+    from tests.test_preprocess_registration import (
+        VIRTUAL_HALF,
+        virtual_pan_zoom_windows,
+    )
+    from tests.test_preprocess_walker import (
+        MAN_KEYS,
+        WOMAN_FULLY_IN_VIEW,
+        WOMAN_KEYS,
+        _interp_keys,
+    )
+
+    root = tmp_path_factory.mktemp("virtual_follow")
+    run, truth = virtual_capture(shared_data, root, follow=True)
+    check_virtual_camera(root, run, truth, "virtual follow")
+    masks = read_walker_masks(root / "capture")
+    to_clip = np.diag([640 / VIRTUAL_HALF[0], 360 / VIRTUAL_HALF[1], 1.0])
+    windows = virtual_pan_zoom_windows(len(masks), follow=True)
+    in_window, misses, on_man = [], [], []
+    for k, mask in enumerate(masks):
+        crop_to_clip = to_clip @ np.linalg.inv(windows[k])
+        left, right = _interp_keys(WOMAN_KEYS, k)
+        margin = 0.15 * (right - left)
+        (win_left, win_top, _), (win_right, win_bottom, _) = crop_to_clip @ [0.0, 0.0, 1.0], crop_to_clip @ [640.0, 360.0, 1.0]
+        whole = (k in WOMAN_FULLY_IN_VIEW and win_left <= left - margin and right + margin <= win_right
+                 and win_top <= WOMAN_Y[0] and WOMAN_Y[1] <= win_bottom)
+        ys, xs = np.nonzero(mask)
+        if whole:
+            in_window.append(k)
+        if not len(xs):
+            if whole:
+                misses.append(k)
+            continue
+        cx, cy, _ = crop_to_clip @ [xs.mean() + 0.5, ys.mean() + 0.5, 1.0]
+        x0, y0, x1, y1 = _interp_keys(MAN_KEYS, min(k, 229))
+        if x0 <= cx <= x1 and y0 <= cy <= y1:
+            on_man.append(k)
+        if whole and not (left - 15 <= cx <= right + 15 and WOMAN_Y[0] <= cy <= WOMAN_Y[1]):
+            misses.append(k)
+    print(f"[virtual follow walker] the woman whole in the window in {len(in_window)} frames "
+          f"({in_window[0] if in_window else '-'}..{in_window[-1] if in_window else '-'}); not on her: {misses}; "
+          f"on the man: {on_man}")
+    assert len(in_window) >= 30, in_window
+    assert not misses, f"frames where the walker is not the woman: {misses}"
+    assert not on_man, f"frames where the walker is the man: {on_man}"

@@ -294,27 +294,51 @@ def test_real_static_clip_is_static(shared_data):
     assert np.allclose(fit.track.cam_to_world, np.eye(4)) and np.allclose(fit.track.focal_px, fit.track.focal_px[0])
 
 
-def virtual_pan_zoom(shared_data, n_max: int | None = None):
+VIRTUAL_HALF = (884, 497)
+"""The virtual pan-zoom's source raster: the Sports2D clip halved (INTER_AREA)."""
+
+
+def _virtual_window_params(n: int, follow: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame of the virtual pan-zoom: (scale, left, top) of its window on the halved clip.
+
+    The default window (the registration figures') is tight: at its closest it is 160 px of
+    the clip's 640×360 raster tall, and it never reaches below y 286 there, so it cuts the
+    woman (y 182–350) at the hips in every frame. `follow` frames her whole instead, as a
+    camera following her would: a wider window (600 → 470 px of the halved clip, zoom 1.28)
+    kept within 12 px of the clip's bottom."""
+    ws, hs = VIRTUAL_HALF
+    t = np.linspace(0, 1, n)
+    w = (600 if follow else 520) - 130 * np.sin(np.pi * t) ** 2
+    h = w * 360 / 640
+    cx = w / 2 + (ws - w) * (0.5 - 0.5 * np.cos(np.pi * t))
+    if follow:
+        return 640 / w, cx - w / 2, hs - h - 6 + 6 * np.sin(2 * np.pi * t)
+    cy = hs / 2 + 20 * np.sin(2 * np.pi * t)
+    return 640 / w, cx - w / 2, np.clip(cy - h / 2, 0, hs - h)
+
+
+def virtual_pan_zoom_windows(n: int = 230, follow: bool = False) -> np.ndarray:
+    """(n, 3, 3): frame k's window of the virtual pan-zoom, as the similarity from the halved
+    clip's corner-origin pixels to the 640×360 crop's."""
+    s, x0, y0 = _virtual_window_params(n, follow)
+    return np.array([[[s[k], 0, -s[k] * x0[k]], [0, s[k], -s[k] * y0[k]], [0, 0, 1]] for k in range(n)])
+
+
+def virtual_pan_zoom(shared_data, n_max: int | None = None, follow: bool = False):
     """Frames of a smoothly panning and zooming 640×360 window over the static Sports2D clip
     (decoded, halved with INTER_AREA: exactly p/2 in corner-origin pixels) and the exact
-    frame k → frame 0 homographies (the window's similarities)."""
+    frame k → frame 0 homographies (the window's similarities). `follow`: the window that
+    frames the woman whole (`_virtual_window_params`)."""
     from pipeline.video import iter_frames
 
     n = 230 if n_max is None else n_max
-    hs, ws = 497, 884
-    t = np.linspace(0, 1, n)
-    w = 520 - 130 * np.sin(np.pi * t) ** 2
-    h = w * 360 / 640
-    cx = w / 2 + (ws - w) * (0.5 - 0.5 * np.cos(np.pi * t))
-    cy = hs / 2 + 20 * np.sin(2 * np.pi * t)
-    x0, y0 = cx - w / 2, np.clip(cy - h / 2, 0, hs - h)
-    s = 640 / w
-    a = np.array([[[s[k], 0, -s[k] * x0[k]], [0, s[k], -s[k] * y0[k]], [0, 0, 1]] for k in range(n)])
+    a = virtual_pan_zoom_windows(n, follow)
     truth = np.array([a[0] @ np.linalg.inv(a[k]) for k in range(n)])
+    s, x0, y0 = _virtual_window_params(n, follow)
 
     def frames():
         for k, f in zip(range(n), iter_frames(shared_data / "video" / "sports2d_demo.mp4")):
-            half = cv2.resize(f, (ws, hs), interpolation=cv2.INTER_AREA)
+            half = cv2.resize(f, VIRTUAL_HALF, interpolation=cv2.INTER_AREA)
             m = np.array([[s[k], 0, s[k] * (0.5 - x0[k]) - 0.5], [0, s[k], s[k] * (0.5 - y0[k]) - 0.5]])
             yield cv2.warpAffine(half, m, (640, 360), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
 
