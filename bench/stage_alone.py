@@ -1,12 +1,14 @@
 """Run one capture stage alone over an existing run directory's lower layers, timed (bench helper).
 
-    python bench/stage_alone.py STAGE RUN VIDEO [--reps N] [--set KEY=VALUE ...] [--max-size PX]
+    python bench/stage_alone.py STAGE RUN VIDEO [--reps N] [--set KEY=VALUE ...] [--max-size PX] [--json FILE]
+                                [--tree CHECKOUT]
 
 STAGE is preprocess, recognize, track or texture; RUN a finished `walkcap capture` of VIDEO
 (its layers below STAGE, masks and textures are copied to a temporary directory, so RUN is
 not touched). The stage runs N times as the runner runs it (its warm-up imports done first);
-prints wall and CPU seconds per run, their medians and the load average. `--set` overrides a
-field of the stage's config section, e.g. `--set brightness_weight=0.1` for track. With
+prints wall and CPU seconds per run, their medians and the load average (`--json FILE`: also as
+JSON). `--set` overrides a field of the stage's config section, e.g. `--set
+brightness_weight=0.1` for track. With
 WALKCAP_STAGE_OUT=FILE, the last run's layer is written to FILE (and its quality figures to
 FILE.json): `cmp` two of them to check an optimisation changed no output.
 """
@@ -28,8 +30,6 @@ from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
 
 ORDER = ("model", "preprocess", "recognize", "track", "texture")
 
@@ -47,7 +47,11 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--max-size", type=int, default=640)
+    ap.add_argument("--json", type=Path, help="also write the runs' figures to this JSON file")
+    ap.add_argument("--tree", type=Path, default=REPO,
+                    help="the walkcap checkout whose stages run (default: this one; bench/ab_stage.py passes another)")
     args = ap.parse_args(argv)
+    sys.path.insert(0, str(args.tree.resolve()))
 
     from pipeline.capture_config import CaptureConfig
     from pipeline.frames import FrameSource
@@ -84,6 +88,9 @@ def main(argv: list[str]) -> int:
         wall, cpu = statistics.median(walls), statistics.median(cpus)
         print(f"{args.stage}: wall {[round(w, 2) for w in walls]} s, median {wall:.2f} s = {n / wall:.1f} fps; "
               f"CPU median {cpu:.2f} s; load {os.getloadavg()}")
+        if args.json:
+            args.json.write_text(json.dumps({"stage": args.stage, "frames": n, "wall_s": walls, "cpu_s": cpus,
+                                             "load": os.getloadavg()}))
         out = os.environ.get("WALKCAP_STAGE_OUT")
         if out:
             Path(out).write_text(layer.ExportToString())
