@@ -37,8 +37,11 @@ from renders import variants
 from renders.scene import (
     SAMPLERS,
     camera_params,
+    emitter_data_key,
+    linear_pixels,
     load_scene,
     mesh_layout,
+    relit_pixels,
     scene_dict,
     shape_key,
 )
@@ -201,6 +204,11 @@ class FrameRender:
                 from None
         self._params = self._mi.traverse(self._scene)
         self._layouts = [mesh_layout(s) if s.animated else None for s in self.shot.surfaces]
+        # Surfaces whose texture's scale or bias changes over the frames (the light on the
+        # walker): their linear texture values, relit per frame.
+        self._relit = {i: linear_pixels(s.texture) for i, s in enumerate(self.shot.surfaces)
+                       if s.colour_scale_bias is not None
+                       and not all(np.all(a == a[:1]) for a in s.colour_scale_bias)}
         self.setup_seconds = time.perf_counter() - start
         self.render_seconds = 0.0
         self._iter = self._generate()
@@ -230,7 +238,8 @@ class FrameRender:
                 dr.set_thread_count(self.threads)
 
     def _update(self, index: int) -> None:
-        """Move the sensor and every moving mesh to frame number `index` of the range."""
+        """Move the sensor and every moving mesh to frame number `index` of the range, and relight
+        the textures whose scale changes."""
         p = self._params
         cam = camera_params(self.shot.camera, index)
         p["sensor.to_world"] = type(p["sensor.to_world"])(cam["to_world"].tolist())
@@ -242,6 +251,9 @@ class FrameRender:
                 continue
             key = f"{shape_key(i)}.vertex_positions"
             p[key] = type(p[key])(layout.positions_at(surface, self.shot.camera, index).ravel())
+        for i, linear in self._relit.items():
+            key = emitter_data_key(i)
+            p[key] = type(p[key])(relit_pixels(linear, self.shot.surfaces[i], index))
         try:
             p.update()
         except RuntimeError as exc:

@@ -14,7 +14,9 @@ reconstruction filter, so a sample only ever lands in the pixel it was drawn in.
 Appearance is UNLIT: the asset must reproduce the video, so a texel's linear value must come
 back as that pixel's linear value. Every surface is an `area` emitter whose radiance is its
 bitmap texture (8-bit sRGB textures with raw=False, so Mitsuba linearises them; linear EXR
-data as is; bilinear filtering, clamped at the edges like the USD material's wrapS/T), and
+data as is; bilinear filtering, clamped at the edges like the USD material's wrapS/T; a
+texture with a per-frame UsdUVTexture scale or bias, as the capture's walker parts have, is
+given as linear values relit frame by frame), and
 the integrator (`INTEGRATOR`) returns only directly visible emission: no lights, no shading, no
 shadows, black where nothing is hit.
 
@@ -42,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.camera_model import CameraTrack
+from pipeline.colourspace import srgb8_to_linear
 from renders.shot_reader import ShotData, Surface, Texture
 
 MITSUBA_FROM_USD_CAMERA = np.diag([-1.0, 1.0, -1.0, 1.0])
@@ -105,18 +108,44 @@ def sensor_dict(camera: CameraTrack, index: int = 0, sampler: str = "independent
     }
 
 
-def emitter_dict(texture: Texture) -> dict:
-    """The `area` emitter that shows `texture` unlit (pixels stay numpy until `load_scene`)."""
+def linear_pixels(texture: Texture) -> np.ndarray:
+    """(H, W, 3) float32 linear values of `texture`, as Mitsuba's bitmap reads them (sRGB code
+    values decoded, 8-bit raw ones / 255, float ones as they are)."""
+    if texture.srgb:
+        return srgb8_to_linear(texture.pixels).astype(np.float32)
+    if texture.pixels.dtype == np.uint8:
+        return texture.pixels.astype(np.float32) / np.float32(255.0)
+    return np.asarray(texture.pixels, dtype=np.float32)
+
+
+def relit_pixels(linear: np.ndarray, surface: Surface, index: int) -> np.ndarray:
+    """`linear` (a surface's `linear_pixels`) at frame number `index` of the read range, with
+    its texture's scale and bias (UsdUVTexture: value · scale + bias)."""
+    scale, bias = surface.colour_scale_bias
+    return np.ascontiguousarray(linear * scale[index] + bias[index], dtype=np.float32)
+
+
+def emitter_dict(texture: Texture, surface: Surface | None = None, index: int = 0) -> dict:
+    """The `area` emitter that shows `texture` unlit (pixels stay numpy until `load_scene`).
+    Given the `surface` it colours and that surface has a per-frame scale and bias, the bitmap
+    holds the linear values relit for frame number `index` (`relit_pixels`; the renderer
+    replaces them frame by frame)."""
+    relit = surface is not None and surface.colour_scale_bias is not None
     return {
         "type": "area",
         "radiance": {
             "type": "bitmap",
-            "data": texture.pixels,
-            "raw": not texture.srgb,
+            "data": relit_pixels(linear_pixels(texture), surface, index) if relit else texture.pixels,
+            "raw": relit or not texture.srgb,
             "filter_type": "bilinear",
             "wrap_mode": "clamp",
         },
     }
+
+
+def emitter_data_key(index: int) -> str:
+    """The Mitsuba parameter that holds the `index`-th surface's texture values."""
+    return f"{shape_key(index)}.emitter.radiance.data"
 
 
 @dataclass(frozen=True)
@@ -199,7 +228,7 @@ def scene_dict(shot: ShotData, index: int = 0, sampler: str = "independent") -> 
             "positions": layout.positions_at(surface, shot.camera, index),
             "texcoords": layout.texcoords,
             "faces": layout.faces,
-            "emitter": emitter_dict(surface.texture),
+            "emitter": emitter_dict(surface.texture, surface, index),
         }
     return d
 

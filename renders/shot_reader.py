@@ -20,7 +20,9 @@ What is read, for a range of frames (time code k = frame k, DESIGN §4):
   read per frame (`Surface.visible`); a mesh invisible on every frame is left out.
 
 Textures are bound UsdPreviewSurface `diffuseColor` ← UsdUVTexture `file` inputs
-(`pipeline.usd.materials.texture_of`). Each asset path is resolved by
+(`pipeline.usd.materials.texture_of`), with the UsdUVTexture's `scale` and `bias` per frame,
+times the light on the walker (`walkcap:walker:lightGain` on /Shot/Walker, per frame) for the
+meshes below it. Each asset path is resolved by
 `pipeline.usd.assets.resolve_asset`, anchored at the directory of the layer that authored it
 and confined to the run directory (the root layer's directory), then read through
 `pipeline.images` (header-checked size caps). A mesh without a texture gets flat grey.
@@ -40,7 +42,7 @@ from pipeline.camera_model import CameraTrack
 from pipeline.errors import BadInputError
 from pipeline.usd.assets import resolve_asset
 from pipeline.usd.camera import read_camera
-from pipeline.usd.materials import texture_of
+from pipeline.usd.materials import texture_of, texture_scale_bias_of
 
 MAX_MESH_POINTS = 5_000_000
 """Largest point or face-vertex count accepted per mesh (untrusted input: refuse before allocating)."""
@@ -92,6 +94,10 @@ class Surface:
         double_sided: the mesh's `doubleSided` attribute.
         joint: the skeleton joint that moves a rigidly skinned mesh, or None.
         visible: (T,) bool, whether the mesh is visible at each frame read (None: always).
+        colour_scale_bias: ((T, 3) scale, (T, 3) bias) float32 applied to the texture's linear
+            values at each frame read (its UsdUVTexture's `inputs:scale` and `inputs:bias`:
+            value · scale + bias, times the light on the walker for her parts), or None for
+            the identity.
     """
 
     path: str
@@ -103,6 +109,7 @@ class Surface:
     double_sided: bool = False
     joint: str | None = None
     visible: np.ndarray | None = None
+    colour_scale_bias: tuple[np.ndarray, np.ndarray] | None = None
 
     def world_points(self, index: int) -> np.ndarray:
         """(N, 3) float64 world positions of the points at frame number `index` of the read range."""
@@ -283,6 +290,43 @@ class _TextureReader:
 # -- transforms -----------------------------------------------------------------------------
 
 
+LIGHT_GAIN = "walkcap:walker:lightGain"
+"""The per-frame light on the walker (WalkcapGaitAPI on /Shot/Walker): a gain on the textures of
+every mesh below it."""
+
+
+def _light_gain(prim: Usd.Prim, frames: range, cache: dict[str, np.ndarray | None]) -> np.ndarray | None:
+    """(T, 3) the authored LIGHT_GAIN of the nearest ancestor of `prim` that has one, or None."""
+    parent = prim.GetParent()
+    if not parent or parent.IsPseudoRoot():
+        return None
+    key = str(parent.GetPath())
+    if key not in cache:
+        attr = parent.GetAttribute(LIGHT_GAIN)
+        if attr and attr.HasAuthoredValue():
+            gain = np.ones((len(frames), 3))
+            for i, k in enumerate(frames):
+                v = attr.Get(Usd.TimeCode(k))
+                if v is not None:
+                    gain[i] = np.asarray(v, dtype=np.float64)[:3]
+            cache[key] = gain
+        else:
+            cache[key] = _light_gain(parent, frames, cache)
+    return cache[key]
+
+
+def _colour_scale_bias(prim: Usd.Prim, frames: range,
+                       lights: dict[str, np.ndarray | None]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per-frame (scale, bias) of a mesh's texture values: its UsdUVTexture's own, times the
+    light on the walker above it; None for the identity."""
+    own = texture_scale_bias_of(prim, frames)
+    gain = _light_gain(prim, frames, lights)
+    if gain is None:
+        return own
+    scale, bias = own if own is not None else (np.ones((len(frames), 3)), np.zeros((len(frames), 3)))
+    return scale * gain, bias * gain
+
+
 def _renderable(prim: Usd.Prim) -> bool:
     purpose = UsdGeom.Imageable(prim).ComputePurpose()
     return purpose in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)
@@ -420,6 +464,7 @@ def read_shot(
     camera = read_camera(stage, width, height, frames)
     textures = _TextureReader(run_dir, max_texture_pixels)
     skinned = _skinned_surfaces(stage, frames)
+    lights: dict[str, np.ndarray | None] = {}
 
     surfaces: list[Surface] = []
     for prim in stage.Traverse():
@@ -457,9 +502,14 @@ def read_shot(
                 f"{where}: its transform at frame {frames[bad]} is degenerate (zero scale) or more than "
                 f"{MAX_COORDINATE_M:g} m away; fix the joint animation or the xforms"
             )
+        texture = textures.for_prim(prim)
+        scale_bias = _colour_scale_bias(prim, frames, lights)
+        if scale_bias is not None and not all(np.isfinite(a).all() for a in scale_bias):
+            raise BadInputError(f"{where}: its texture's inputs:scale or inputs:bias contains NaN or infinity")
         surfaces.append(Surface(
-            path=path, points=points, triangles=triangles, st=st, texture=textures.for_prim(prim),
+            path=path, points=points, triangles=triangles, st=st, texture=texture,
             to_world=to_world, double_sided=bool(mesh.GetDoubleSidedAttr().Get()), joint=joint,
             visible=None if visible.all() else visible,
+            colour_scale_bias=None if scale_bias is None else tuple(a.astype(np.float32) for a in scale_bias),
         ))
     return ShotData(stage_path=str(stage_path), frames=frames, camera=camera, surfaces=tuple(surfaces))

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from pxr import Gf, Usd, UsdGeom
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
 
 from pipeline.camera_model import CameraTrack, look_at
 from pipeline.colourspace import linear_to_srgb8, srgb8_to_linear
@@ -294,3 +294,42 @@ def test_gf_camera_fov_matches_the_sensor_fov(tmp_path):
     stage, _layer = new_stage(tmp_path, track)
     gc = UsdGeom.Camera(stage.GetPrimAtPath("/Shot/Camera")).GetCamera(Usd.TimeCode(0))
     assert camera_params(track, 0)["fov"] == pytest.approx(gc.GetFieldOfView(Gf.Camera.FOVHorizontal), rel=1e-6)
+
+
+def test_texture_scale_bias_and_the_walkers_light_apply_per_frame(tmp_path):
+    """UsdUVTexture's inputs:scale and bias apply to the texture's linear values at each frame
+    (value · scale + bias), and walkcap:walker:lightGain on an ancestor multiplies the result:
+    the capture authors the light on the walker there. Neither authored: the texture as is."""
+    track = CameraTrack(64, 48, np.repeat(look_at(np.array([0.0, 0, 4]), np.zeros(3))[None], 3, 0),
+                        np.array([70.0, 70.0, 70.0]), 32.0, 24.0)
+    stage, layer = new_stage(tmp_path, track)
+    UsdGeom.Xform.Define(stage, "/Shot/Walker")
+    mesh = quad(stage, "/Shot/Walker/Card", np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]), QUAD_ST)
+    texture_material(stage, tmp_path, "card", np.full((2, 2, 3), 150, np.uint8), mesh.GetPrim())
+    tex = UsdShade.Shader(stage.GetPrimAtPath("/Shot/Looks/card/Texture"))
+    scale = tex.CreateInput("scale", Sdf.ValueTypeNames.Float4)
+    scale.Set(Gf.Vec4f(0.5, 1.0, 1.0, 1.0))
+    bias = tex.CreateInput("bias", Sdf.ValueTypeNames.Float4)
+    bias.Set(Gf.Vec4f(0.0, 0.0, 0.0, 0.0), Usd.TimeCode(0))
+    bias.Set(Gf.Vec4f(0.0, 0.1, 0.0, 0.0), Usd.TimeCode(2))
+    light = stage.GetPrimAtPath("/Shot/Walker").CreateAttribute("walkcap:walker:lightGain", Sdf.ValueTypeNames.Color3f)
+    gains = np.array([[1.0, 1.0, 1.0], [0.5, 0.25, 2.0], [1.0, 1.0, 1.0]])
+    for k, g in enumerate(gains):
+        light.Set(Gf.Vec3f(*g), Usd.TimeCode(k))
+    path = save(stage, layer)
+    card = read_shot(open_stage(path), range(3), 64, 48).surface("/Shot/Walker/Card")
+    np.testing.assert_allclose(card.colour_scale_bias[0], gains * [0.5, 1.0, 1.0])
+    np.testing.assert_allclose(card.colour_scale_bias[1][:, 1], [0.0, 0.0125, 0.1])  # interpolated, times the gain
+    base = float(srgb8_to_linear(np.array([150], np.uint8))[0])
+    for variant in fast_variants():
+        images = dict(render_frames(path, spp=2, variant=variant))
+        np.testing.assert_allclose(images[0][24, 32], [base * 0.5, base, base], rtol=2e-3)
+        np.testing.assert_allclose(images[1][24, 32], (base * np.array([0.5, 1, 1]) + [0, 0.05, 0]) * gains[1],
+                                   rtol=2e-3)
+        np.testing.assert_allclose(images[2][24, 32], [base * 0.5, base + 0.1, base], rtol=2e-3)
+    # The identity authored (scale 1, bias 0, no light): read as no scale at all.
+    scale.Set(Gf.Vec4f(1.0, 1.0, 1.0, 1.0))
+    bias.GetAttr().Clear()
+    light.Clear()
+    card = read_shot(open_stage(save(stage, layer)), range(3), 64, 48).surface("/Shot/Walker/Card")
+    assert card.colour_scale_bias is None

@@ -9,6 +9,7 @@ Roughness 1 and no specular: the captured texture already holds the shot's light
 
 from __future__ import annotations
 
+import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdShade
 
 SOURCE_COLOUR_SPACES = ("sRGB", "raw")
@@ -64,9 +65,8 @@ def bind_material(prim: Usd.Prim, material: UsdShade.Material) -> None:
     UsdShade.MaterialBindingAPI.Apply(prim).Bind(material)
 
 
-def texture_of(prim: Usd.Prim) -> tuple[Sdf.AssetPath, str, Sdf.Layer | None] | None:
-    """(file asset path, source colour space, layer that authored `file`) of the colour texture
-    bound to `prim`, or None if there is none."""
+def texture_shader_of(prim: Usd.Prim) -> UsdShade.Shader | None:
+    """The UsdUVTexture feeding the `diffuseColor` of the material bound to `prim`, or None."""
     mat, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
     if not mat:
         return None
@@ -76,8 +76,39 @@ def texture_of(prim: Usd.Prim) -> tuple[Sdf.AssetPath, str, Sdf.Layer | None] | 
     inp = surf.GetInput("diffuseColor")
     if not inp or not inp.HasConnectedSource():
         return None
-    src = inp.GetConnectedSources()[0][0].source
-    shader = UsdShade.Shader(src.GetPrim())
+    return UsdShade.Shader(inp.GetConnectedSources()[0][0].source.GetPrim())
+
+
+def texture_scale_bias_of(prim: Usd.Prim, frames: range) -> tuple[np.ndarray, np.ndarray] | None:
+    """((T, 3) scale, (T, 3) bias) of the colour texture bound to `prim` at `frames` (its
+    UsdUVTexture's `inputs:scale` and `inputs:bias`, RGB), or None where neither is authored
+    or both are the identity at every frame."""
+    shader = texture_shader_of(prim)
+    if shader is None:
+        return None
+    out = []
+    for name, identity in (("scale", 1.0), ("bias", 0.0)):
+        inp = shader.GetInput(name)
+        value = np.full((len(frames), 3), identity)
+        if inp and inp.GetAttr().HasAuthoredValue():
+            attr = inp.GetAttr()
+            for i, k in enumerate(frames):
+                v = attr.Get(Usd.TimeCode(k))
+                if v is not None:
+                    value[i] = np.asarray(v, dtype=np.float64)[:3]
+        out.append(value)
+    scale, bias = out
+    if np.all(scale == 1.0) and np.all(bias == 0.0):
+        return None
+    return scale, bias
+
+
+def texture_of(prim: Usd.Prim) -> tuple[Sdf.AssetPath, str, Sdf.Layer | None] | None:
+    """(file asset path, source colour space, layer that authored `file`) of the colour texture
+    bound to `prim`, or None if there is none."""
+    shader = texture_shader_of(prim)
+    if shader is None:
+        return None
     file_in = shader.GetInput("file")
     if not file_in:
         return None
