@@ -6,6 +6,8 @@ The remix is a new root layer, `RUN/NEW.usda`, whose only sublayer is the captur
 - `background`: the material bound to /Shot/Background gets the new texture (same plane, same
   `st` UVs, so an image of another aspect ratio is stretched onto the plane);
 - `textures`: each named part's material (`/Shot/Walker/Looks/<part>_material`) gets its image;
+  the capture's per-frame light on the walker (`walkcap:walker:lightGain`) is kept, so the new
+  image is lit as she was in each frame (under new motion too);
 - `motion` and/or `period_frames`: a new SkelAnimation over the capture's frame range, made by
   pipeline.remix_motion (a BVH walk retargeted onto the capture's body, another stage's
   animation, or the capture's own retimed), grounded, on the capture's walking line at the new

@@ -42,8 +42,8 @@ def test_synthetic_capture_resynthesises_the_shot(shot_root, shared_data, tmp_pa
     assert record["stages"]["texture"]["quality"]["texture"] == 1.0
     m = _medians(compare_stage(run / "walker.usda", shot / "video.mp4"), "all")
     print(f"\nsynthetic panzoom BVH capture vs its video: {m}")
-    assert m["psnr"] >= 35.0  # target 35 dB: measured 35.24
-    assert m["psnr_walker_box"] >= 28.0  # target 28 dB: measured 28.007 (28.15 with track.fine_passes=2)
+    assert m["psnr"] >= 35.0  # target 35 dB: measured 35.25
+    assert m["psnr_walker_box"] >= 28.0  # target 28 dB: measured 28.016 (28.007 without light gains; 28.15 with track.fine_passes=2)
     assert m["iou"] >= 0.85
 
 
@@ -59,6 +59,6 @@ def test_real_capture_resynthesises_the_clip(shared_data, tmp_path):
     result = compare_stage(run / "walker.usda", video, frames=range(seen[0], seen[-1] + 1))
     m = _medians(result, "fully_visible")
     print(f"\nSports2D capture vs the clip, fully visible frames: {m}")
-    assert m["psnr"] >= 30.0  # target 30 dB: measured 30.66
-    assert m["psnr_walker_box"] >= 24.0  # target 24 dB: measured 24.10 (moves ±0.3 dB with small track changes)
+    assert m["psnr"] >= 30.0  # target 30 dB: measured 30.73 (30.66 without light gains)
+    assert m["psnr_walker_box"] >= 24.0  # target 24 dB: measured 24.22 (24.10 without light gains; moves ±0.3 dB with small track changes)
     assert m["iou"] >= 0.75  # target 0.75: measured 0.769

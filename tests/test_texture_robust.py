@@ -39,6 +39,30 @@ def test_a_darker_frame_pulls_the_robust_merge_less():
     assert _torso_error(robust, 150) <= 1
 
 
+def test_each_frames_light_is_fitted_as_a_gain_and_the_texture_stays_exact():
+    """A frame in shade (every walker pixel darker by one factor per channel) gets that factor as
+    its gain, relative to the typical frame (gain 1), and its samples then agree with the others:
+    the texture is exact. Without gains the robust merge can only discount that frame."""
+    from pipeline.colourspace import srgb8_to_linear
+
+    p2w, w2c = _scene(frames=6)
+    frames, masks = _paint(p2w, w2c, np.full((12, 3), 150))
+    shade = np.array([0.6, 0.7, 0.8])
+    frames[2] = np.where(masks[2][..., None], (frames[2] * shade).round().astype(np.uint8), frames[2])
+    inputs = _inputs(p2w, w2c)
+    cfg = replace(EXACT, frame_weight_power=4.0, gain_prior_samples=0.0)
+    lit = recover_textures(frames, masks, inputs, cfg)
+    want = srgb8_to_linear((150 * shade).round().astype(np.uint8)) / srgb8_to_linear(np.array([150], np.uint8))
+    np.testing.assert_allclose(lit.frame_gain[2], want, rtol=0.02)
+    np.testing.assert_allclose(np.delete(lit.frame_gain, 2, axis=0), 1.0, atol=0.01)
+    assert _torso_error(lit, 150) <= 1
+    unlit = recover_textures(frames, masks, inputs, replace(cfg, frame_gain=False))
+    assert np.all(unlit.frame_gain == 1.0)
+    # A prior of many samples holds every gain near 1 (a frame showing little of the walker).
+    held = recover_textures(frames, masks, inputs, replace(cfg, gain_prior_samples=1e9))
+    np.testing.assert_allclose(held.frame_gain, 1.0, atol=1e-3)
+
+
 def test_reweighting_reads_the_shot_once_and_closes_its_spill(monkeypatch):
     """The reweighted passes read the first pass's samples back from a temporary file: the frames
     and masks stream once (one-shot iterators do), and the file is closed (so deleted)

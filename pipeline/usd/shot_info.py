@@ -56,8 +56,10 @@ def author_gait(
     complement_anchors: Sequence[int] | None = None,
     fit: Mapping[str, float] | None = None,
     fully_visible: np.ndarray | None = None,
+    light_gain: np.ndarray | None = None,
 ) -> None:
-    """Author the gait attributes given (others are left as they are) on /Shot/Walker."""
+    """Author the gait attributes given (others are left as they are) on /Shot/Walker.
+    `light_gain` (T, 3) replaces the layer's light samples (walkcap:walker:lightGain)."""
     walker = stage.OverridePrim(prims.WALKER)
     walker.ApplyAPI(GAIT_API)
 
@@ -76,6 +78,11 @@ def author_gait(
         a = attr("walkcap:walker:fullyVisible")
         for k, v in enumerate(np.asarray(fully_visible, dtype=bool)):
             a.Set(bool(v), Usd.TimeCode(start_frame + k))
+    if light_gain is not None:
+        a = attr("walkcap:walker:lightGain")
+        a.Clear()
+        for k, g in enumerate(np.round(np.asarray(light_gain, dtype=np.float64), 4)):
+            a.Set(Gf.Vec3f(*map(float, g)), Usd.TimeCode(start_frame + k))
     if direction is not None:
         if direction not in ("left", "right", "unknown"):
             raise ValueError(f"direction {direction!r}; valid: left, right, unknown")
@@ -105,6 +112,9 @@ def read_gait(stage: Usd.Stage, frames: range) -> dict:
     out["pose"] = np.array([pose_attr.Get(Usd.TimeCode(k)) or 0.0 for k in frames], dtype=np.float64)
     vis_attr = walker.GetAttribute("walkcap:walker:fullyVisible")
     out["fully_visible"] = np.array([bool(vis_attr.Get(Usd.TimeCode(k))) for k in frames])
+    gain_attr = walker.GetAttribute("walkcap:walker:lightGain")
+    out["light_gain"] = np.array([tuple(gain_attr.Get(Usd.TimeCode(k)) or (1.0, 1.0, 1.0)) for k in frames],
+                                 dtype=np.float64).reshape(len(frames), 3)
     out["direction"] = str(get("walkcap:gait:direction") or "unknown")
     out["height_m"] = float(get("walkcap:walker:heightM") or 0.0)
     out["anchors"] = [int(a) for a in (get("walkcap:gait:anchorFrames") or [])]

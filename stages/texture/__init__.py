@@ -3,7 +3,8 @@
 Reads the composed stage (track over recognize over preprocess over model), the frames and the
 walker masks of preprocess; unwarps every frame's visible walker pixels into each part's texture
 space through the tracked pose and merges them with visibility weights (`core`). Writes
-`textures/<part>.png` (sRGB) and `layers/texture.usda` (the part materials, fit:texture).
+`textures/<part>.png` (sRGB) and `layers/texture.usda` (the part materials with the light on the
+walker per frame as their textures' time-sampled scale, fit:texture).
 
 Modules: `config` (TextureConfig), `atlas` (texel → surface point of each part), `core` (the
 pure recovery), `usd` (the stage's USD edge).
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
-STAGE_VERSION = 4
+STAGE_VERSION = 5
 
 
 def run(ctx: StageContext) -> StageOutcome:
@@ -76,7 +77,11 @@ def run(ctx: StageContext) -> StageOutcome:
     }
     quality.update({f"observed_fraction_{k}": round(v, 4) for k, v in result.observed_fraction.items()})
     quality.update({f"frames_used_{k}": float(v) for k, v in result.frames_used.items()})
-    per_frame = {"samples": [int(v) for v in result.samples_per_frame]}
+    gain = result.frame_gain
+    quality["light_gain_min"] = round(float(gain.min()), 4) if gain.size else 1.0
+    quality["light_gain_max"] = round(float(gain.max()), 4) if gain.size else 1.0
+    per_frame = {"samples": [int(v) for v in result.samples_per_frame],
+                 "light_gain": [[round(float(c), 4) for c in g] for g in gain]}
     return StageOutcome(files=tuple(files), quality=quality, per_frame=per_frame, warnings=tuple(warnings))
 
 

@@ -53,6 +53,27 @@ class TextureConfig:
     reads back the samples the first pass kept in a temporary file, not the shot: memory stays
     O(texels)). Real clip at power 4: 1 pass 24.00 dB, 3 passes 24.07."""
 
+    frame_gain: bool = True
+    """Measure each frame's light on the walker as a gain per channel on the merged texture
+    (the median ratio of its samples to their texels) and author the gains as time samples of
+    walkcap:walker:lightGain, which the renderer applies to her parts, so a render shows her in
+    each frame's own light (sun and shade). Real clip, fully visible frames (`pytest -s
+    tests/test_resynthesis.py`): walker box 24.10 → 24.22 dB median, +0.25 dB mean, better in
+    84 of 89 frames; whole frame 30.66 → 30.73 dB; ΔE2000 7.20 → 6.63. Synthetic panzoom BVH
+    capture (steady light, gains 0.96–1.01): walker box 28.007 → 28.016 dB. Needs the
+    reweighted passes (their sample spill): with `frame_weight_power` 0 the gains stay 1."""
+
+    gain_prior_samples: float = 2000.0
+    """A frame's light gain is shrunk towards 1 as if this many more of its samples had matched
+    the texture exactly: a frame that shows a few thousand texels (the walker entering, or
+    mostly hidden) fits its gain to little, and mostly to what misregistration puts there. A
+    whole walker gives 30 000–40 000 samples a frame at 640×360."""
+
+    gain_interior_px: int = 2
+    """A frame's light gain is measured on the samples at least this many pixels inside the
+    walker mask: at the silhouette a pose a little off samples the background, whose colour is
+    not the light on her."""
+
     occlusion_tolerance_m: float = 0.005
     """A texel is hidden when another part's surface lies in front of it on the same pixel by
     more than this (metres). Small: where two parts meet (hip, shoulder) their surfaces cross,
@@ -82,6 +103,10 @@ class TextureConfig:
             raise ValueError(f"texture.anchor_weight must be ≥ 1, got {self.anchor_weight}")
         if self.frame_weight_power < 0:
             raise ValueError(f"texture.frame_weight_power must be ≥ 0, got {self.frame_weight_power}")
+        if self.gain_prior_samples < 0:
+            raise ValueError(f"texture.gain_prior_samples must be ≥ 0, got {self.gain_prior_samples}")
+        if not 0 <= self.gain_interior_px <= 10:
+            raise ValueError(f"texture.gain_interior_px must be 0 … 10, got {self.gain_interior_px}")
         if not 0 <= self.reweight_passes <= 10:
             raise ValueError(f"texture.reweight_passes must be 0 … 10, got {self.reweight_passes}")
         if self.occlusion_tolerance_m < 0:

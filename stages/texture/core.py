@@ -19,13 +19,20 @@ part in every frame, with the visibility made explicit, and merge:
    frames: after the plain mean, each frame's samples are weighted by (their RMS residual
    against the merged texture)^−`frame_weight_power` and the merge redone (iteratively
    reweighted, `reweight_passes` more passes over the samples).
+   The light on the walker still changes as she walks (sun and shade: gains 0.6–1.15 per
+   channel on the real clip): a last pass over the samples measures each frame's gain per
+   channel on the merged texture (`_fit_frame_gains`, `TextureResult.frame_gain`), which the
+   layer authors as walkcap:walker:lightGain so a render shows her in each frame's light. The
+   texture itself stays the robust merge, not a merge of gain-normalised samples: that one
+   (frames in shade no longer discounted, so their pose errors weigh fully) measured 23.96 dB
+   of walker box on the real clip, against 24.10 dB without gains and 24.22 dB this way.
 4. Texels no frame saw (the far side of a side view) take the colour of the nearest seen texel
    in texture space; a part never seen (or glimpsed at fewer than `min_observed_fraction` of
    its texels) takes its left/right counterpart's texture, else the walker's mean colour. The renderer never shows them from the capture camera, but a
    remix or a DCC user may turn the walker round.
 
 Streaming: per frame O(texels) work and O(texels) accumulators; nothing in memory grows with
-the shot. The first pass keeps the samples in a temporary file (`_SampleSpill`, 20 bytes a sample:
+the shot. The first pass keeps the samples in a temporary file (`_SampleSpill`, 21 bytes a sample:
 ~0.6 MB a frame of the real clip at 640×360), which the reweighted passes read back: they cost
 the accumulation only, not the projection, the visibility and the decoding of every frame and
 mask again. The merge takes the samples in batches of consecutive frames (`_SampleBatch`).
@@ -105,6 +112,10 @@ class TextureResult:
         frames_used: part name → number of frames that gave the part at least one sample.
         source: part name → 'video', 'mirrored from <part>' or 'walker mean colour'.
         samples_per_frame: (T,) number of texel samples each frame gave (all parts).
+        frame_gain: (T, 3) float32 linear gain per frame and channel of the light on the walker
+            relative to the textures: rendering frame k should show gain[k] × texture (all ones
+            without `TextureConfig.frame_gain`). Frames without samples take the gain
+            interpolated between their neighbours'.
         notes: what the stage found, for the log.
     """
 
@@ -113,10 +124,18 @@ class TextureResult:
     frames_used: dict[str, int]
     source: dict[str, str]
     samples_per_frame: np.ndarray
+    frame_gain: np.ndarray
     notes: tuple[str, ...] = field(default=())
 
 
 _REMAP_ROW = 4096
+
+_GAIN_RANGE = 4.0
+"""A frame's light gain is clamped to [1/4, 4]: beyond that what the frame shows is not the
+walker in other light (a wrong pose over the background)."""
+
+_GAIN_MIN_SAMPLES = 100
+"""A frame's gain in a channel needs at least this many usable samples (else it stays 1)."""
 
 _RMS_FLOOR = 1e-4
 """Added to a frame's RMS residual (linear light, ~0.03 sRGB code values in the mid-tones) before
@@ -272,6 +291,11 @@ def _fill_unseen(colour: np.ndarray, seen: np.ndarray) -> np.ndarray:
     return colour[rows, cols]
 
 
+_FrameSamples = tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+"""One frame's samples: (frame k, texel indices (n,) int32, linear colours (n, 3) float32, view
+weights (n,) float32, interior flags (n,) bool)."""
+
+
 @dataclass(frozen=True)
 class _SampleBatch:
     """Consecutive frames' samples, concatenated: the merge's unit of work (its numpy calls'
@@ -283,6 +307,8 @@ class _SampleBatch:
         idx: (n,) int32 texel indices (a frame's are ascending and distinct).
         rgb: (n, 3) float32 linear colours.
         view_weight: (n,) float32 cos(view angle)^view_weight_power.
+        interior: (n,) bool, the sample lies `gain_interior_px` or more inside the walker mask
+            (where a pose a little off still shows the walker, not the background).
     """
 
     frames: np.ndarray
@@ -290,21 +316,21 @@ class _SampleBatch:
     idx: np.ndarray
     rgb: np.ndarray
     view_weight: np.ndarray
+    interior: np.ndarray
 
     @classmethod
-    def of(cls, frames: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]) -> _SampleBatch:
+    def of(cls, frames: list[_FrameSamples]) -> _SampleBatch:
         return cls(np.array([k for k, *_ in frames], np.int64), np.array([len(i) for _, i, *_ in frames], np.int64),
-                   *(np.concatenate([f[j] for f in frames]) for j in (1, 2, 3)))
+                   *(np.concatenate([f[j] for f in frames]) for j in (1, 2, 3, 4)))
 
 
 _BATCH_SAMPLES = 1 << 18
 """Samples per merge batch (~5 MB): numpy's per-call overhead vanishes, memory stays flat."""
 
 
-def _batches(frames: Iterable[tuple[int, np.ndarray, np.ndarray, np.ndarray]]) -> Iterator[_SampleBatch]:
-    """The frames' (k, idx, rgb, view weight) samples grouped into batches of about
-    _BATCH_SAMPLES."""
-    pending: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+def _batches(frames: Iterable[_FrameSamples]) -> Iterator[_SampleBatch]:
+    """The frames' samples grouped into batches of about _BATCH_SAMPLES."""
+    pending: list[_FrameSamples] = []
     size = 0
     for frame in frames:
         pending.append(frame)
@@ -332,14 +358,14 @@ class _SampleSpill:
         self.close()
 
     def write(self, batch: _SampleBatch) -> None:
-        for a in (batch.frames, batch.counts, batch.idx, batch.rgb, batch.view_weight):
+        for a in (batch.frames, batch.counts, batch.idx, batch.rgb, batch.view_weight, batch.interior):
             np.save(self._file, a, allow_pickle=False)
         self.batches += 1
 
     def read(self) -> Iterator[_SampleBatch]:
         self._file.seek(0)
         for _ in range(self.batches):
-            yield _SampleBatch(*(np.load(self._file, allow_pickle=False) for _ in range(5)))
+            yield _SampleBatch(*(np.load(self._file, allow_pickle=False) for _ in range(6)))
 
     def close(self) -> None:
         self._file.close()
@@ -383,6 +409,7 @@ def recover_textures(
             samples[batch.frames] = batch.counts
             yield batch
 
+    gains = np.ones((n, 3))
     with _SampleSpill() if passes > 1 else contextlib.nullcontext() as spill:
         mean = None
         for j in range(passes):
@@ -390,21 +417,24 @@ def recover_textures(
             mean = sums[1:].T / np.maximum(sums[0], 1e-300)[:, None]
             if progress and j > 0:
                 progress((j + 1) * n, passes * n)
+        if cfg.frame_gain and spill is not None:
+            _fit_frame_gains(spill.read(), mean, cfg, gains)
     weight, colour = sums[0], np.ascontiguousarray(sums[1:].T)
     walker_mean = colour.sum(axis=0) / weight.sum() if weight.sum() > 0 else None
-    return _finish(inputs, cfg, texels, weight, colour, frames_used, samples, walker_mean)
+    return _finish(inputs, cfg, texels, weight, colour, frames_used, samples, walker_mean, _fill_gains(gains, samples))
 
 
 def _frame_samples_of_shot(
     frames: Iterator[np.ndarray], masks: Iterator[np.ndarray] | None, inputs: TextureInputs, cfg: TextureConfig,
     texels: _Texels, progress: Callable[[int, int], None] | None,
-) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
-    """(frame k, texel indices (n,) int32, linear colours (n, 3) float32, view weights (n,)
-    float32) of every frame with samples, in order; the frames and masks checked."""
+) -> Iterator[_FrameSamples]:
+    """The samples of every frame that has some (`_FrameSamples`), in order; the frames and
+    masks checked."""
     n = inputs.frame_count
     w, h = inputs.image_size
     cos_min = float(np.cos(np.radians(cfg.max_view_angle_deg)))
     erode = np.ones((2 * cfg.mask_erosion_px + 1,) * 2, np.uint8) if cfg.mask_erosion_px else None
+    inset = np.ones((2 * cfg.gain_interior_px + 1,) * 2, np.uint8) if cfg.gain_interior_px else None
     k = -1
     for k, frame in enumerate(frames):
         if k >= n:
@@ -424,7 +454,11 @@ def _frame_samples_of_shot(
             idx, xy, cos = _frame_samples(inputs, texels, k, cfg, cos_min, mask)
             if len(idx):
                 view = (cos.astype(np.float64) ** cfg.view_weight_power).astype(np.float32)
-                yield k, idx.astype(np.int32), _bilinear_linear(frame, xy), view
+                interior = np.ones(len(idx), dtype=bool)
+                if mask is not None and inset is not None:
+                    core = cv2.erode(np.ascontiguousarray(mask, dtype=np.uint8), inset)
+                    interior = core[xy[:, 1].astype(np.int64), xy[:, 0].astype(np.int64)] > 0
+                yield k, idx.astype(np.int32), _bilinear_linear(frame, xy), view, interior
         if progress:
             progress(k + 1, n)
     if k + 1 != n:
@@ -461,8 +495,51 @@ def _merge(batches: Iterable[_SampleBatch], inputs: TextureInputs, cfg: TextureC
     return sums
 
 
+def _fit_frame_gains(batches: Iterable[_SampleBatch], texture: np.ndarray, cfg: TextureConfig,
+                     gains: np.ndarray) -> None:
+    """Each frame's light on the walker as a gain per channel on the merged (texels, 3) linear
+    `texture`, written into `gains` (T, 3).
+
+    A frame's gain is the median over its samples of sample / texel, per channel, over the
+    texels brighter than a fifth of the texture's median (a darker texel's ratio is mostly
+    noise), shrunk towards 1 as if `gain_prior_samples` more samples had given 1 exactly, and
+    clamped to [1/_GAIN_RANGE, _GAIN_RANGE]. The median, not a least-squares factor: where the
+    pose is off, the samples show the background, and a least-squares gain follows its colour
+    (on the synthetic shot, in constant light, least-squares gains spread 0.90–1.08 and cost
+    0.06 dB of walker box; the medians' do not)."""
+    lit = texture[np.any(texture > 0, axis=1)]
+    if not len(lit):
+        return  # no frame saw the walker: the gains stay 1
+    dark = 0.2 * np.median(lit, axis=0)
+    for b in batches:
+        d = np.take(texture, b.idx, axis=0)
+        usable = (d > dark) & b.interior[:, None]
+        ratio = b.rgb / np.maximum(d, 1e-12)
+        start = 0
+        for k, count in zip(b.frames, b.counts):
+            end = start + count
+            for c in range(3):
+                r = ratio[start:end, c][usable[start:end, c]]
+                if len(r) >= _GAIN_MIN_SAMPLES:
+                    trust = len(r) / (len(r) + cfg.gain_prior_samples)
+                    gains[k, c] = trust * float(np.median(r)) + (1.0 - trust)
+            start = end
+    np.clip(gains, 1.0 / _GAIN_RANGE, _GAIN_RANGE, out=gains)
+
+
+def _fill_gains(gains: np.ndarray, samples: np.ndarray) -> np.ndarray:
+    """(T, 3) gains with the frames that gave no samples (walker hidden or absent) taking the
+    gain interpolated between their nearest frames that did (held at the ends)."""
+    seen = np.flatnonzero(samples > 0)
+    if not len(seen) or len(seen) == len(gains):
+        return gains
+    t = np.arange(len(gains))
+    return np.stack([np.interp(t, seen, gains[seen, c]) for c in range(3)], axis=1)
+
+
 def _finish(inputs: TextureInputs, cfg: TextureConfig, texels: _Texels, weight: np.ndarray, colour_sum: np.ndarray,
-            frames_used: np.ndarray, samples: np.ndarray, walker_mean: np.ndarray | None) -> TextureResult:
+            frames_used: np.ndarray, samples: np.ndarray, walker_mean: np.ndarray | None,
+            gains: np.ndarray) -> TextureResult:
     size = cfg.size
     linear: dict[int, np.ndarray] = {}
     observed: dict[str, float] = {}
@@ -501,5 +578,6 @@ def _finish(inputs: TextureInputs, cfg: TextureConfig, texels: _Texels, weight: 
         frames_used={name: int(v) for name, v in zip(inputs.part_names, frames_used)},
         source=source,
         samples_per_frame=samples,
+        frame_gain=gains.astype(np.float32),
         notes=tuple(notes),
     )

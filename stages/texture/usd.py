@@ -10,7 +10,8 @@ Reads (from the layers below: track over recognize over preprocess over model):
 
 Writes (into the stage's edit target, this stage's own layer): one UsdPreviewSurface material
 per part under /Shot/Walker/Looks with its texture `../textures/<part>.png` (sRGB, authored),
-bound to the part mesh; and walkcap:fit:texture. This module is the only one in the stage
+bound to the part mesh; the light on the walker per frame (`TextureResult.frame_gain`) as
+walkcap:walker:lightGain; and walkcap:fit:texture. This module is the only one in the stage
 that imports pxr.
 """
 
@@ -30,6 +31,10 @@ from schemas.kinematics import local_to_world_matrices
 from stages.texture.atlas import part_atlas
 from stages.texture.config import TextureConfig
 from stages.texture.core import TextureInputs, TextureResult
+
+GAIN_AUTHORED_ABOVE = 1e-3
+"""The per-frame gains are authored only if some frame's departs from 1 by more than this (a
+shot in steady light, or `frame_gain` off, keeps the attribute's fallback (1, 1, 1))."""
 
 
 def texture_file(part: str) -> str:
@@ -113,6 +118,10 @@ def texture_quality(result: TextureResult) -> float:
 
 
 def author_texture_layer(stage: Usd.Stage, result: TextureResult) -> None:
-    """Bind each part's recovered texture (the files are written by the caller) and the fit."""
+    """Bind each part's recovered texture (the files are written by the caller), the light on
+    the walker per frame (walkcap:walker:lightGain, only where it departs from the textures'
+    own), and the fit."""
     author_part_materials(stage, {n: f"../{texture_file(n)}" for n in result.textures})
-    author_gait(stage, fit={"texture": texture_quality(result)})
+    gain = result.frame_gain
+    lit = len(gain) and np.abs(gain - 1.0).max() > GAIN_AUTHORED_ABOVE
+    author_gait(stage, fit={"texture": texture_quality(result)}, light_gain=gain if lit else None)
