@@ -88,8 +88,9 @@ class VideoInfo:
         width, height: frame size in pixels.
         fps: frames per second, the stream's exact rational rate as a float (30000/1001 →
             29.97002997…).
-        frame_count: frames the container declares (from its frame count, else estimated from
-            its duration; 0 when it declares neither).
+        frame_count: frames the container declares (from its frame count, less the samples a
+            MOV/MP4 edit list leaves out; else estimated from its duration; 0 when it declares
+            neither).
         codec: the decoder's name (`h264`, `mpeg4`, …).
         fps_rational: `fps` as the exact fraction.
         frame_count_exact: True when `frame_count` is a count the container stores, False when
@@ -137,6 +138,8 @@ def _info(path: Path, container, stream) -> VideoInfo:
         raise BadInputError(f"{path}: the video declares no frame rate; re-mux it with a constant frame rate")
     rate = Fraction(rate)
     count, exact = int(stream.frames or 0), True
+    if count > 0 and "mov" in container.format.name.split(","):
+        count = _edit_list_frames(stream, count)
     if count <= 0:
         exact = False
         if stream.duration and stream.time_base:
@@ -145,6 +148,21 @@ def _info(path: Path, container, stream) -> VideoInfo:
             count = int(round(container.duration / 1_000_000 * float(rate)))
         count = max(count, 0)
     return VideoInfo(int(cc.width), int(cc.height), float(rate), count, str(cc.name), rate, exact)
+
+
+def _edit_list_frames(stream, samples: int) -> int:
+    """Frames a MOV/MP4 video stream of `samples` samples decodes to under its edit list.
+
+    The stored count is the sample table's, but an edit list can leave samples out of the
+    presentation (a phone's recording ending on a sample past the edit: 443 samples, 442
+    frames). FFmpeg's demuxer reads the edit list with the header: it drops the samples the
+    decoder does not need from the stream's index and flags the others discard, and the
+    decoder outputs neither. The index comes from the header alone, so a file cut short still
+    counts every sample it declares (and its decode is still caught short).
+    """
+    entries = stream.index_entries
+    kept = sum(1 for entry in entries if not entry.is_discard)
+    return kept if 0 < kept < samples else samples
 
 
 def probe_video(path: str | os.PathLike) -> VideoInfo:

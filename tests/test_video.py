@@ -98,6 +98,53 @@ def test_truncated_file_is_bad_input(clip, tmp_path):
     assert short_reads > 0  # some cuts did decode frames "fine" before the count check caught them
 
 
+def _mp4_with_leading_edit(path, frames: int, skipped: int) -> None:
+    """An MP4 whose first `skipped` frames have negative timestamps: the muxer writes an edit
+    list that starts the presentation after them, and the sample table keeps all `frames`
+    (written at the front, so that a cut file still opens)."""
+    with av.open(str(path), "w", options={"movflags": "+faststart"}) as out:
+        stream = out.add_stream("mpeg4", rate=25)
+        stream.width, stream.height, stream.pix_fmt = W, H, "yuv420p"
+        stream.codec_context.time_base = Fraction(1, 25)
+        for i, rgb in enumerate(smooth_frames(frames)):
+            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+            frame.pts, frame.time_base = i - skipped, Fraction(1, 25)
+            for packet in stream.encode(frame):
+                out.mux(packet)
+        for packet in stream.encode():
+            out.mux(packet)
+
+
+def test_frames_an_edit_list_leaves_out_are_not_declared(tmp_path):
+    path = tmp_path / "edit.mp4"
+    _mp4_with_leading_edit(path, 12, 2)
+    with av.open(str(path)) as c:
+        assert c.streams.video[0].frames == 12  # the sample table counts the frames left out
+    assert probe_video(path).frame_count == 10
+    assert sum(1 for _ in iter_frames(path)) == 10  # and no "truncated" error at the end
+
+
+def test_edit_listed_file_cut_short_is_still_bad_input(tmp_path):
+    path = tmp_path / "edit.mp4"
+    _mp4_with_leading_edit(path, 60, 2)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    if probe_video(cut).frame_count != 58:
+        pytest.fail("the cut file should still declare every frame the edit list keeps")
+    with pytest.raises(BadInputError, match="truncated or damaged"):
+        list(iter_frames(cut))
+
+
+@pytest.mark.realdata
+def test_phone_recording_with_a_trailing_edit_decodes_whole(shared_data):
+    # Its sample table holds 443 samples; its edit list ends before the last one, which the
+    # demuxer flags discard (the data README: "442 frames decode (header 443)").
+    path = shared_data / "video" / "opentracker_oneperson.mp4"
+    assert probe_video(path).frame_count == 442
+    assert sum(1 for _ in iter_frames(path, size=(62, 37))) == 442
+
+
 def test_unreadable_inputs_are_bad_input(tmp_path):
     with pytest.raises(BadInputError, match="no such video"):
         probe_video(tmp_path / "missing.mp4")
