@@ -11,6 +11,12 @@ use. The 8-bit tables (`srgb8_to_linear`'s decode, `linear16_to_srgb8_table`'s e
 are colour-science's output stored in `assets/srgb8_tables.npz` (`build_srgb8_tables`,
 checked against colour-science by tests/test_colourspace.py; `python -m pipeline.colourspace`
 rewrites it), so the 8-bit conversions never import it.
+
+The stored thresholds also make the 8-bit encode the same on every machine, which
+colour-science's is not quite: numpy's power function takes a different SIMD path on a CPU with
+AVX-512 and can round its result the other way, so there the float64 that sits exactly on a
+code's boundary can encode one code apart (31 of the 255 thresholds computed on such a CPU are
+one float64 step below the stored ones). Every other float encodes identically.
 """
 
 from __future__ import annotations
