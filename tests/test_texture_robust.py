@@ -61,6 +61,11 @@ def test_each_frames_light_is_fitted_as_a_gain_and_the_texture_stays_exact():
     # A prior of many samples holds every gain near 1 (a frame showing little of the walker).
     held = recover_textures(frames, masks, inputs, replace(cfg, gain_prior_samples=1e9))
     np.testing.assert_allclose(held.frame_gain, 1.0, atol=1e-3)
+    # A plain mean (no reweighting) measures the gains too: the shaded frame's, on a texture
+    # its darker samples pulled down a little (a sixth of the weight), so the others are just above 1.
+    plain = recover_textures(frames, masks, inputs, replace(cfg, frame_weight_power=0.0))
+    assert np.all(plain.frame_gain[2] < 0.9)
+    assert np.all(np.delete(plain.frame_gain, 2, axis=0) > 1.0)
 
 
 def test_reweighting_reads_the_shot_once_and_closes_its_spill(monkeypatch):
@@ -101,7 +106,9 @@ def test_reweighting_reads_the_shot_once_and_closes_its_spill(monkeypatch):
     assert not np.array_equal(plain.textures[torso], streamed.textures[torso])
     with pytest.raises(ValueError, match="masks end"):
         recover_textures(frames, masks[:2], inputs, cfg)
-    assert len(spills) == 4 and all(sp._file.closed for sp in spills)  # the plain merge needs none
+    assert len(spills) == 5 and all(sp._file.closed for sp in spills)  # the plain merge's: for the gains
+    recover_textures(frames, masks, inputs, replace(cfg, frame_weight_power=0.0, frame_gain=False))
+    assert len(spills) == 5  # a plain merge without gains reads the samples once: no spill
 
 
 def test_the_merge_does_not_depend_on_how_frames_are_batched(monkeypatch):

@@ -410,14 +410,15 @@ def recover_textures(
             yield batch
 
     gains = np.ones((n, 3))
-    with _SampleSpill() if passes > 1 else contextlib.nullcontext() as spill:
+    # The samples are read again by the reweighted passes and by the gain fit.
+    with _SampleSpill() if passes > 1 or cfg.frame_gain else contextlib.nullcontext() as spill:
         mean = None
         for j in range(passes):
             sums = _merge(first_pass(spill) if j == 0 else spill.read(), inputs, cfg, texels, mean)
             mean = sums[1:].T / np.maximum(sums[0], 1e-300)[:, None]
             if progress and j > 0:
                 progress((j + 1) * n, passes * n)
-        if cfg.frame_gain and spill is not None:
+        if cfg.frame_gain:
             _fit_frame_gains(spill.read(), mean, cfg, gains)
     weight, colour = sums[0], np.ascontiguousarray(sums[1:].T)
     walker_mean = colour.sum(axis=0) / weight.sum() if weight.sum() > 0 else None
