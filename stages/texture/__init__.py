@@ -3,8 +3,8 @@
 Reads the composed stage (track over recognize over preprocess over model), the frames and the
 walker masks of preprocess; unwarps every frame's visible walker pixels into each part's texture
 space through the tracked pose and merges them with visibility weights (`core`). Writes
-`textures/<part>.png` (sRGB) and `layers/texture.usda` (the part materials with the light on the
-walker per frame as their textures' time-sampled scale, fit:texture).
+`textures/<part>.png` (sRGB) and `layers/texture.usda` (the part materials, the light on the
+walker per frame as walkcap:walker:lightGain on /Shot/Walker, fit:texture).
 
 Modules: `config` (TextureConfig), `atlas` (texel → surface point of each part), `core` (the
 pure recovery), `usd` (the stage's USD edge).
@@ -20,6 +20,8 @@ from __future__ import annotations
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 
 STAGE_VERSION = 5
+"""4: the robust merge across frames (each frame weighted by its residual against the texture).
+5: each frame's light on the walker measured and authored (walkcap:walker:lightGain)."""
 
 
 def run(ctx: StageContext) -> StageOutcome:

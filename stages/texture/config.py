@@ -60,8 +60,8 @@ class TextureConfig:
     each frame's own light (sun and shade). Real clip, fully visible frames (`pytest -s
     tests/test_resynthesis.py`): walker box 24.10 → 24.22 dB median, +0.25 dB mean, better in
     84 of 89 frames; whole frame 30.66 → 30.73 dB; ΔE2000 7.20 → 6.63. Synthetic panzoom BVH
-    capture (steady light, gains 0.96–1.01): walker box 28.007 → 28.016 dB. Needs the
-    reweighted passes (their sample spill): with `frame_weight_power` 0 the gains stay 1."""
+    capture (steady light, gains 0.96–1.01): walker box 28.007 → 28.016 dB. The samples are
+    read back from the merge's temporary file (kept for this pass even without reweighting)."""
 
     gain_prior_samples: float = 2000.0
     """A frame's light gain is shrunk towards 1 as if this many more of its samples had matched
