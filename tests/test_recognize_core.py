@@ -122,8 +122,9 @@ def test_recognize_refuses_a_shot_without_a_walker():
     geometry = WalkerGeometry(np.full((n, 2), 100.0), np.tile(np.diag([50.0, -50.0]), (n, 1, 1)),
                               np.ones(n, bool), ViewGeometry())
     frames = [np.zeros((120, 160, 3), np.uint8)] * n
-    with pytest.raises(ValueError, match="frames show the walker"):
+    with pytest.raises(ValueError, match="frames show the walker") as err:
         recognize(frames, geometry, BODY, PRIOR, 30.0)
+    assert "--frames A:B" in str(err.value) and "\n" not in str(err.value)  # and what to do about it
 
 
 def test_walker_geometry_from_a_camera():

@@ -680,7 +680,9 @@ def recognize(
     if (weight > 0).sum() < 3:
         raise ValueError(
             f"only {int((weight > 0).sum())} of {n} frames show the walker well enough to match "
-            "(fully visible, with edges); recognize needs a few"
+            "(fully visible, with edges) and recognize needs 3; capture the frames where the walker "
+            "crosses the view side-on and whole (--frames A:B; preprocess's warnings above say where "
+            "the walker was not detected or was cut)"
         )
     lo, hi = cfg.period_range_s
     fit = fit_gait(s, p_sim, weight, (lo * fps, hi * fps), cfg.fit_tolerance)
