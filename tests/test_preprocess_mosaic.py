@@ -3,7 +3,8 @@
 Fast tier: exact synthetic plane shots (tests.test_preprocess_registration.plane_shot) with
 their exact homographies, so the mosaic is judged on its own; the clean background is the same
 shot rendered without the mover and without noise. Real tier: the static Sports2D clip against
-the shipped temporal-median plate made from it.
+the shipped temporal-median plate made from it, and a real panning camera (DAVIS tennis) whose
+registered mosaic must give its frames back outside the player's published masks.
 """
 
 from __future__ import annotations
@@ -224,3 +225,44 @@ def test_real_static_mosaic_matches_the_shipped_plate(shared_data):
     valid = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
     assert valid.mean() > 0.97
     assert psnr(img, plate, valid) > 30.0
+
+
+@pytest.mark.realdata
+def test_real_pan_registers_and_its_mosaic_gives_the_frames_back(shared_data):
+    """A real camera panning and zooming after a tennis player (its last frame's corners 113 px
+    from the first's): the registration and the mosaic built without the player (the clip's own
+    masks, player and shadow) give every frame back outside those masks. The camera model is
+    printed, not asserted: the best of ours misses this registration by about 2 px (see
+    stages.preprocess.camera_fit's limitation)."""
+    from dataclasses import replace
+
+    from stages.preprocess.camera_fit import fit_camera
+    from stages.preprocess.config import PreprocessConfig
+    from stages.preprocess.registration import register_frames
+
+    folder = shared_data / "video" / "davis_tennis_e2fgvi"
+    frames = [cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB) for p in sorted((folder / "tennis").glob("*.png"))]
+    masks = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) > 127 for p in sorted((folder / "tennis_mask").glob("*.png"))]
+    assert len(frames) == len(masks) == 70
+    h, w = frames[0].shape[:2]
+    cfg = PreprocessConfig()
+    motion = register_frames(iter(frames), cfg.registration)
+    mosaic = build_mosaic(iter(frames), motion, cfg.mosaic, iter(masks), frame_size=(w, h))
+    psnr, seen = [], []
+    for k, (frame, mask) in enumerate(zip(frames, masks)):
+        plate, valid = mosaic_in_frame(mosaic, motion, k, (h, w))
+        use = valid & ~cv2.dilate(mask.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+        err = plate.astype(np.float64)[use] - frame.astype(np.float64)[use]
+        psnr.append(10 * np.log10(255.0**2 / np.mean(err**2)))
+        seen.append(use.mean())
+    corner_motion = np.abs(apply_homography(motion.to_reference[-1], np.array([[0.0, 0.0], [w, h]])) - [[0, 0], [w, h]])
+    fit = fit_camera(motion, w, h, 10.0, cfg.camera_fit)
+    rotation = fit_camera(motion, w, h, 10.0, replace(cfg.camera_fit, models=("rotation",)))
+    print(f"[tennis pan {w}x{h}] registration residual median {np.median(motion.residual_px):.3f} px; last frame's "
+          f"corners {corner_motion.max():.0f} px from frame 0's; plate PSNR outside the masks median "
+          f"{np.median(psnr):.2f} dB, min {np.min(psnr):.2f} (compared {np.median(seen):.0%} of a frame); camera model "
+          f"{fit.model!r} misses it by {np.median(fit.residual_px):.2f} px median (rotation "
+          f"{np.median(rotation.residual_px):.2f})")
+    assert corner_motion.max() > 100  # the camera does move: the test would pass on a static one trivially
+    assert np.median(motion.residual_px) < 0.5
+    assert np.median(psnr) >= 33.0 and np.min(psnr) >= 29.0
