@@ -229,40 +229,49 @@ def test_real_static_mosaic_matches_the_shipped_plate(shared_data):
 
 @pytest.mark.realdata
 def test_real_pan_registers_and_its_mosaic_gives_the_frames_back(shared_data):
-    """A real camera panning and zooming after a tennis player (its last frame's corners 113 px
-    from the first's): the registration and the mosaic built without the player (the clip's own
-    masks, player and shadow) give every frame back outside those masks. The camera model is
-    printed, not asserted: the best of ours misses this registration by about 2 px (see
-    stages.preprocess.camera_fit's limitation)."""
-    from dataclasses import replace
-
+    """A real camera panning and zooming after a tennis player (its last frame's corners about
+    110 px from the first's): the registration and the mosaic built without the player (the clip's own
+    masks, player and shadow) give every frame back outside those masks. The fitted camera is
+    printed, not asserted: the best of our models misses this registration by about 2 px, and
+    the plate rendered through it (what the stage's USD shows) is printed beside the
+    registration's (see stages.preprocess.camera_fit's limitation)."""
+    from pipeline.images import read_rgb8
     from stages.preprocess.camera_fit import fit_camera
     from stages.preprocess.config import PreprocessConfig
+    from stages.preprocess.pixels import corner_error
     from stages.preprocess.registration import register_frames
 
     folder = shared_data / "video" / "davis_tennis_e2fgvi"
-    frames = [cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB) for p in sorted((folder / "tennis").glob("*.png"))]
-    masks = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) > 127 for p in sorted((folder / "tennis_mask").glob("*.png"))]
+    frames = [read_rgb8(p) for p in sorted((folder / "tennis").glob("*.png"))]
+    masks = [read_rgb8(p)[..., 0] > 127 for p in sorted((folder / "tennis_mask").glob("*.png"))]
     assert len(frames) == len(masks) == 70
     h, w = frames[0].shape[:2]
+    background = [~cv2.dilate(m.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool) for m in masks]
     cfg = PreprocessConfig()
+
+    def plates(motion: CameraMotion) -> tuple[list[float], list[float]]:
+        """Each frame's PSNR against the mosaic built with `motion`, outside the dilated masks,
+        and the fraction of the frame compared."""
+        mosaic = build_mosaic(iter(frames), motion, cfg.mosaic, iter(masks), frame_size=(w, h))
+        out, seen = [], []
+        for k, (frame, outside) in enumerate(zip(frames, background)):
+            plate, valid = mosaic_in_frame(mosaic, motion, k, (h, w))
+            out.append(psnr(plate, frame, valid & outside))
+            seen.append(float((valid & outside).mean()))
+        return out, seen
+
     motion = register_frames(iter(frames), cfg.registration)
-    mosaic = build_mosaic(iter(frames), motion, cfg.mosaic, iter(masks), frame_size=(w, h))
-    psnr, seen = [], []
-    for k, (frame, mask) in enumerate(zip(frames, masks)):
-        plate, valid = mosaic_in_frame(mosaic, motion, k, (h, w))
-        use = valid & ~cv2.dilate(mask.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
-        err = plate.astype(np.float64)[use] - frame.astype(np.float64)[use]
-        psnr.append(10 * np.log10(255.0**2 / np.mean(err**2)))
-        seen.append(use.mean())
-    corner_motion = np.abs(apply_homography(motion.to_reference[-1], np.array([[0.0, 0.0], [w, h]])) - [[0, 0], [w, h]])
+    registered, seen = plates(motion)
+    moved = corner_error(motion.to_reference[-1], np.eye(3), w, h)
     fit = fit_camera(motion, w, h, 10.0, cfg.camera_fit)
-    rotation = fit_camera(motion, w, h, 10.0, replace(cfg.camera_fit, models=("rotation",)))
+    through_camera, _ = plates(CameraMotion(fit.homographies(), motion.residual_px, motion.inlier_fraction,
+                                            motion.refined))
+    rotation_p90 = fit.model_scores["rotation"][0]
     print(f"[tennis pan {w}x{h}] registration residual median {np.median(motion.residual_px):.3f} px; last frame's "
-          f"corners {corner_motion.max():.0f} px from frame 0's; plate PSNR outside the masks median "
-          f"{np.median(psnr):.2f} dB, min {np.min(psnr):.2f} (compared {np.median(seen):.0%} of a frame); camera model "
-          f"{fit.model!r} misses it by {np.median(fit.residual_px):.2f} px median (rotation "
-          f"{np.median(rotation.residual_px):.2f})")
-    assert corner_motion.max() > 100  # the camera does move: the test would pass on a static one trivially
+          f"corners {moved:.0f} px from frame 0's; plate PSNR outside the masks median {np.median(registered):.2f} dB, "
+          f"min {np.min(registered):.2f} (compared {np.median(seen):.0%} of a frame); camera model {fit.model!r} "
+          f"misses it by {np.median(fit.residual_px):.2f} px median (rotation p90 {rotation_p90:.2f}); plate through "
+          f"that camera median {np.median(through_camera):.2f} dB")
+    assert moved > 100  # the camera does move: the test would pass on a static one trivially
     assert np.median(motion.residual_px) < 0.5
-    assert np.median(psnr) >= 33.0 and np.min(psnr) >= 29.0
+    assert np.median(registered) >= 33.0 and np.min(registered) >= 29.0

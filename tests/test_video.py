@@ -130,8 +130,7 @@ def test_edit_listed_file_cut_short_is_still_bad_input(tmp_path):
     data = path.read_bytes()
     cut = tmp_path / "cut.mp4"
     cut.write_bytes(data[: int(len(data) * 0.6)])
-    if probe_video(cut).frame_count != 58:
-        pytest.fail("the cut file should still declare every frame the edit list keeps")
+    assert probe_video(cut).frame_count == 58  # the cut file still declares every frame the edit list keeps
     with pytest.raises(BadInputError, match="truncated or damaged"):
         list(iter_frames(cut))
 

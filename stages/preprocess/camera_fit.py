@@ -47,15 +47,14 @@ homography is then also a model-consistent smoothing of the registration: on a v
 a real clip the translation camera is closer to the truth than the raw homographies).
 Limitation: the background plane is assumed to face camera 0; a dominant plane seen obliquely
 (a ground plane under a tracking shot) is not represented by 'full' and no model may pass.
-Measured on a real one (DAVIS tennis, tests/test_preprocess_mosaic.py): the registration holds
-to 0.19 px, 'full' misses it by 2.3 px median (rotation 2.6 px), so the stage's plate loses
-about 6 dB outside the movers (34.6 → 28.4 dB). A model with the plane's normal shared by
-all frames (H_0→k = K_k R_k (I − C_k nᵀ/d) K_0⁻¹, C_k in 3-D) fits that shot to 0.09 px
-median, 0.40 px at most, but it has nearly a homography's freedom per frame, and the plane it
-finds is not the court: its normal is 51° off camera 0's axis and one corner of the mosaic
-lands 44× farther away than its centre. Authoring that (a tilted, finely tessellated plane,
-since a tilted quad's `st` is not projective) would reproduce the video and give a DCC user a
-nonsensical background; not done.
+Measured on a real one (DAVIS tennis; `pytest -s -m realdata tests/test_preprocess_mosaic.py -k
+pan` prints it): the registration holds to 0.19 px, 'full' misses it by 2.3 px median
+(rotation 4.4 px at the 90th percentile), and the plate rendered through the fitted camera is
+28.4 dB outside the movers, against 34.6 dB through the registration. A plane whose normal all
+frames share (H_0→k = K_k R_k (I − C_k nᵀ/d) K_0⁻¹, C_k in 3-D) was tried outside the repo
+(2026-12-24 note): it explains the homographies, having nearly their freedom, but its plane is
+not the court, and authoring it (a tilted, finely tessellated plane, since a tilted quad's
+`st` is not projective) would give a DCC user a nonsensical background; not done.
 
 Reference focal length f0: assumed from `horizontal_fov_deg` unless `estimate_focal` and the
 shot rotates the camera: a rotating camera with zoom, known principal point and square pixels
