@@ -1,7 +1,7 @@
 """Run one capture stage alone over an existing run directory's lower layers, timed (bench helper).
 
     python bench/stage_alone.py STAGE RUN VIDEO [--reps N] [--set KEY=VALUE ...] [--max-size PX] [--json FILE]
-                                [--tree CHECKOUT]
+                                [--tree CHECKOUT] [--yardstick] [--target-fps F]
 
 STAGE is preprocess, recognize, track or texture; RUN a finished `walkcap capture` of VIDEO
 (its layers below STAGE, masks and textures are copied to a temporary directory, so RUN is
@@ -10,7 +10,9 @@ prints wall and CPU seconds per run, their medians and the load average (`--json
 JSON). `--set` overrides a field of the stage's config section, e.g. `--set
 brightness_weight=0.1` for track. With
 WALKCAP_STAGE_OUT=FILE, the last run's layer is written to FILE (and its quality figures to
-FILE.json): `cmp` two of them to check an optimisation changed no output.
+FILE.json): `cmp` two of them to check an optimisation changed no output. With `--yardstick`,
+bench/yardstick.py's fixed workload is timed before every run: a long series then shows how much
+of its spread is the host's speed (the correlation of the runs' walls with the yardstick).
 """
 
 from __future__ import annotations
@@ -30,6 +32,10 @@ from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np
+import yardstick  # after the path: it lives next to this script
 
 ORDER = ("model", "preprocess", "recognize", "track", "texture")
 
@@ -48,6 +54,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--max-size", type=int, default=640)
     ap.add_argument("--json", type=Path, help="also write the runs' figures to this JSON file")
+    ap.add_argument("--yardstick", action="store_true",
+                    help="time bench/yardstick.py's reference workload before every run")
+    ap.add_argument("--target-fps", type=float, help="also count the runs at or above this speed")
     ap.add_argument("--tree", type=Path, default=REPO,
                     help="the walkcap checkout whose stages run (default: this one; bench/ab_stage.py passes another)")
     args = ap.parse_args(argv)
@@ -75,8 +84,10 @@ def main(argv: list[str]) -> int:
                 shutil.copytree(args.run / sub, tmp / sub)
         source = FrameSource.open(args.video, tmp / "cache", max_size=args.max_size)
         _start_warm_ups([spec]).join()
-        walls, cpus = [], []
+        walls, cpus, sticks = [], [], []
         for _ in range(args.reps):
+            if args.yardstick:
+                sticks.append(yardstick.measure())
             stage, layer = _stage_over(tmp, list(reversed(lower)), args.stage, source.fps, source.frame_count)
             ctx = StageContext(args.stage, source, tmp, stage, layer, cfg, capture_cfg,
                                lambda label: FrameProgress(label, enabled=False))
@@ -88,9 +99,18 @@ def main(argv: list[str]) -> int:
         wall, cpu = statistics.median(walls), statistics.median(cpus)
         print(f"{args.stage}: wall {[round(w, 2) for w in walls]} s, median {wall:.2f} s = {n / wall:.1f} fps; "
               f"CPU median {cpu:.2f} s; load {os.getloadavg()}")
+        record = {"stage": args.stage, "frames": n, "wall_s": walls, "cpu_s": cpus, "load": os.getloadavg()}
+        fps = sorted(n / w for w in walls)
+        if args.target_fps is not None:
+            print(f"  fps over the runs: min {fps[0]:.1f}, median {statistics.median(fps):.1f}, max {fps[-1]:.1f}; "
+                  f"{sum(f >= args.target_fps for f in fps)} of {len(fps)} at >= {args.target_fps:g}")
+        if sticks:
+            r = float(np.corrcoef(walls, sticks)[0, 1]) if len(walls) >= 3 else float("nan")
+            print(f"  yardstick {[round(y, 4) for y in sticks]} s (median {statistics.median(sticks):.4f}); "
+                  f"correlation of wall with it r = {r:.2f}")
+            record.update(yardstick_s=sticks, wall_yardstick_correlation=r)
         if args.json:
-            args.json.write_text(json.dumps({"stage": args.stage, "frames": n, "wall_s": walls, "cpu_s": cpus,
-                                             "load": os.getloadavg()}))
+            args.json.write_text(json.dumps(record))
         out = os.environ.get("WALKCAP_STAGE_OUT")
         if out:
             Path(out).write_text(layer.ExportToString())
