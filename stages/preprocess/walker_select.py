@@ -50,6 +50,7 @@ another mover.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -121,7 +122,7 @@ class Track:
             values = [getattr(o, attr) for o in self.observations[-count:] if not o.shared]
             if not values:
                 values = [getattr(o, attr) for o in self.observations[-count:]]
-            return float(np.median(values))
+            return _median(values)
 
         return self._memoised(("typical", attr, count), compute)
 
@@ -154,13 +155,32 @@ class Track:
         return a[0], float(t[-1]), a[1]
 
 
-def _bbox_points(bbox: Sequence[float]) -> np.ndarray:
-    x0, y0, x1, y1 = bbox
+def _bbox_points(bbox: Sequence[float]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The top and bottom centres of a box (x0, y0, x1, y1)."""
+    x0, y0, x1, y1 = (float(v) for v in bbox)
     cx = 0.5 * (x0 + x1)
-    return np.array([[cx, y0], [cx, y1]], dtype=np.float64)
+    return (cx, y0), (cx, y1)
 
 
-def _overlap_fraction(inner: np.ndarray, outer: np.ndarray) -> float:
+def _map_points(h: np.ndarray, points: Iterable[Sequence[float]]) -> list[tuple[float, float]]:
+    """A few (x, y) points mapped by a 3×3 homography, on Python floats."""
+    (a, b, c), (d, e, f), (g, k, m) = h.tolist()
+    out = []
+    for x, y in points:
+        x, y = float(x), float(y)
+        w = g * x + k * y + m
+        out.append(((a * x + b * y + c) / w, (d * x + e * y + f) / w))
+    return out
+
+
+def _median(values: Sequence[float]) -> float:
+    """np.median of a few floats, exactly (the mean of the middle two of an even count)."""
+    v = sorted(float(x) for x in values)
+    n = len(v)
+    return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2
+
+
+def _overlap_fraction(inner: Sequence[float], outer: Sequence[float]) -> float:
     """Fraction of box `inner`'s area inside box `outer`."""
     w = min(inner[2], outer[2]) - max(inner[0], outer[0])
     h = min(inner[3], outer[3]) - max(inner[1], outer[1])
@@ -187,13 +207,13 @@ class MoverTracker:
     def _observe(self, blob: Blob, to_ref: np.ndarray) -> Observation:
         bbox = np.asarray(blob.bbox, dtype=np.float64)
         centroid = np.asarray(blob.centroid, dtype=np.float64)
-        top, bottom = apply_homography(to_ref, _bbox_points(bbox))
-        ref_height = float(np.linalg.norm(bottom - top))
-        height = max(bbox[3] - bbox[1], 1e-9)
+        top, bottom = _map_points(to_ref, _bbox_points(blob.bbox))
+        ref_height = math.hypot(bottom[0] - top[0], bottom[1] - top[1])
+        height = max(float(bbox[3] - bbox[1]), 1e-9)
         return Observation(
             frame=int(blob.frame), bbox=bbox, centroid=centroid,
-            ref_centroid=apply_homography(to_ref, centroid), ref_height=ref_height, ref_top=float(top[1]),
-            ref_scale=ref_height / height, area=float(blob.area),
+            ref_centroid=np.array(_map_points(to_ref, (blob.centroid,))[0]), ref_height=ref_height,
+            ref_top=top[1], ref_scale=ref_height / height, area=float(blob.area),
             lower_width=float(getattr(blob, "lower_width", np.nan)),
             touches_edge=bool(blob.touches_edge),
         )
@@ -218,30 +238,43 @@ class MoverTracker:
         tracks = self._active
 
         # Predictions, in reference coordinates and as frame boxes.
+        # The per-candidate arithmetic is on Python floats: a frame has a few blobs and tracks,
+        # where numpy's per-call overhead costs more than the arithmetic, and this runs on the
+        # thread that hands the mask workers their frames.
         preds, boxes = [], []
         for t in tracks:
             p_ref = t.predict_ref(frame, cfg.velocity_window)
-            p = apply_homography(h_inv, p_ref)
+            ((px, py),) = _map_points(h_inv, (p_ref,))
+            # Reference pixels per frame pixel there, down one pixel.
+            (qx, qy), (rx, ry) = _map_points(h_ref, ((px, py), (px, py + 1.0)))
             last = t.last
-            scale = last.ref_scale / max(self._local_scale(h_ref, p), 1e-9)
-            half = 0.5 * (last.bbox[2:] - last.bbox[:2]) * scale
-            offset = last.centroid - 0.5 * (last.bbox[:2] + last.bbox[2:])  # centroid within the box
-            centre = p - offset * scale
+            scale = last.ref_scale / max(math.hypot(rx - qx, ry - qy), 1e-9)
+            x0, y0, x1, y1 = (float(v) for v in last.bbox)
+            cx, cy = float(last.centroid[0]), float(last.centroid[1])
+            # The centroid's offset within the last box, scaled to the predicted view.
+            ox, oy = (cx - 0.5 * (x0 + x1)) * scale, (cy - 0.5 * (y0 + y1)) * scale
+            hx, hy = 0.5 * (x1 - x0) * scale, 0.5 * (y1 - y0) * scale
             preds.append(p_ref)
-            boxes.append(np.concatenate([centre - half, centre + half]))
+            boxes.append(np.array([px - ox - hx, py - oy - hy, px - ox + hx, py - oy + hy]))
 
         assigned: dict[int, list[int]] = {}
         used = set()
         if tracks and obs:
             cost = np.full((len(tracks), len(obs)), _INVALID)
+            obs_ref = [(float(o.ref_centroid[0]), float(o.ref_centroid[1])) for o in obs]
+            obs_box = [tuple(float(v) for v in o.bbox) for o in obs]
+            max_size = math.log(2.5)
             for i, t in enumerate(tracks):
-                h_t = t.typical("ref_height")
+                h_t = max(t.typical("ref_height"), 1e-9)
+                pred_x, pred_y = float(preds[i][0]), float(preds[i][1])
+                box = tuple(float(v) for v in boxes[i])
+                young = 0.15 if len(t.observations) < 5 else 0.0
                 for j, o in enumerate(obs):
-                    d = np.linalg.norm(o.ref_centroid - preds[i]) / max(h_t, 1e-9)
-                    size = abs(np.log(max(o.ref_height, 1e-9) / max(h_t, 1e-9)))
-                    if d <= cfg.gate_heights or _overlap_fraction(o.bbox, boxes[i]) > 0.5 and size < np.log(2.5):
+                    d = math.hypot(obs_ref[j][0] - pred_x, obs_ref[j][1] - pred_y) / h_t
+                    size = abs(math.log(max(o.ref_height, 1e-9) / h_t))
+                    if d <= cfg.gate_heights or _overlap_fraction(obs_box[j], box) > 0.5 and size < max_size:
                         # A young track yields to an established one on a near tie.
-                        cost[i, j] = d + 0.5 * size + (0.15 if len(t.observations) < 5 else 0.0)
+                        cost[i, j] = d + 0.5 * size + young
             # Imported here, not at the top: stages.preprocess.core imports scipy.optimize
             # (0.3-0.8 s) beside the registration instead of on the stage's clock.
             from scipy.optimize import linear_sum_assignment
@@ -316,12 +349,6 @@ class MoverTracker:
             t = Track(len(self.tracks), [_merge([obs[j] for j in g])])
             self.tracks.append(t)
             self._active.append(t)
-
-    @staticmethod
-    def _local_scale(h_ref: np.ndarray, p: np.ndarray) -> float:
-        """Reference pixels per frame pixel near frame point `p`."""
-        pts = apply_homography(h_ref, np.array([p, p + [0.0, 1.0]]))
-        return float(np.linalg.norm(pts[1] - pts[0]))
 
     def select(self, frame_count: int) -> WalkerTrack:
         """`select_walker` over this tracker's tracks."""
