@@ -35,7 +35,7 @@ import numpy as np
 
 from stages.preprocess.camera_fit import CameraFit, background_plane_corners, fit_camera
 from stages.preprocess.config import PreprocessConfig
-from stages.preprocess.mosaic import build_mosaic, mosaic_in_frame
+from stages.preprocess.mosaic import MosaicBuilder, build_mosaic, mosaic_in_frame
 from stages.preprocess.movers import (
     background_spread,
     blobs,
@@ -102,10 +102,12 @@ def detect_movers(
     cfg: PreprocessConfig,
     write_mask: Callable[[np.ndarray], None],
     progress: Progress | None = None,
+    final_mosaic: MosaicBuilder | None = None,
 ) -> tuple[WalkerTrack, list[list]]:
     """Pass 3: every frame's mover mask (handed to `write_mask`), and the walker chosen among
     them; also every frame's blobs (`movers.blobs`: a few small records a frame), which pass 4
-    needs again for the same masks."""
+    needs again for the same masks. Every frame is offered with its mask to `final_mosaic`
+    (the mosaic with the movers left out), so that it needs no pass of its own."""
     tracker = MoverTracker(fps, cfg.walker)
     found_blobs: list[list] = []
     n = motion.frame_count
@@ -147,9 +149,11 @@ def detect_movers(
     previous = None
 
     def take_one() -> None:
-        k, future = pending.popleft()
+        k, frame, future = pending.popleft()
         mask, found = future.result()
         write_mask(mask)
+        if final_mosaic is not None:
+            final_mosaic.offer(frame, mask)
         found_blobs.append(found)
         tracker.update(k, found, motion.to_reference[k])
         if progress is not None:
@@ -157,7 +161,7 @@ def detect_movers(
 
     with ThreadPoolExecutor(_WORKERS) as pool:
         for k, frame in enumerate(frames):
-            pending.append((k, pool.submit(mask_of, k, frame, previous)))
+            pending.append((k, frame, pool.submit(mask_of, k, frame, previous)))
             previous = frame
             if len(pending) >= ahead:
                 take_one()
@@ -297,28 +301,25 @@ def preprocess(
     lap("registration")
     first = build_mosaic(frames(), motion, cfg.mosaic, None, bar("mosaic"), frame_size=size)
     lap("mosaic")
+    # The final mosaic leaves the movers out: pass 3 hands it the frames with their masks.
+    overlap = cfg.exclude_movers_from_mosaic
+    final = MosaicBuilder(motion, size, cfg.mosaic) if overlap else None
     with masks.movers_writer() as out:
-        track, mover_blobs = detect_movers(frames(), motion, first, fps, cfg, out.write, bar("movers"))
+        track, mover_blobs = detect_movers(frames(), motion, first, fps, cfg, out.write, bar("movers"), final)
     lap("movers")
     if not track.present.any():
         raise NoWalkerError("; ".join(track.notes) or "no walker found")
 
-    overlap = cfg.exclude_movers_from_mosaic
-    # One progress line at a time: while the final mosaic runs alongside, it reports for both.
-    pursuit_bar = None if overlap else bar("pursuit")
-
     def walker_pass() -> tuple[Pursuit, np.ndarray]:
         with masks.walker_writer() as out:
-            return pursue_walker(frames(), masks.movers_reader(), track, mover_blobs, cfg, out.write, pursuit_bar)
+            return pursue_walker(frames(), masks.movers_reader(), track, mover_blobs, cfg, out.write,
+                                 bar("pursuit and final mosaic" if overlap else "pursuit"))
 
-    # The pursuit and the final mosaic read the same inputs and nothing of each other: overlap them.
+    # The pursuit and the final mosaic's statistic need nothing of each other: overlap them.
     with ThreadPoolExecutor(1) as pool:
         pursuit_job = pool.submit(walker_pass)
-        mosaic = first
-        if overlap:
-            # One thread: the pursuit (the longer of the two) has the other core.
-            mosaic = build_mosaic(frames(), motion, cfg.mosaic, masks.movers_reader(),
-                                  bar("pursuit and mosaic, movers out"), frame_size=size, workers=1)
+        # One thread: the pursuit (the longer of the two) has the other core.
+        mosaic = final.finish(workers=1) if final is not None else first
         pursuit, areas = pursuit_job.result()
     lap("pursuit and final mosaic")
     track = mark_shrunken_views(track, areas, fps)

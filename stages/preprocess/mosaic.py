@@ -204,8 +204,6 @@ def build_mosaic(
     Returns:
         Mosaic: image (Hm, Wm, 3) uint8 sRGB, covered (Hm, Wm) bool, reference_to_mosaic (3, 3).
     """
-    cfg = config
-    t_count = motion.frame_count
     it = iter(frames)
     mit = iter(masks) if masks is not None else None
     first = None
@@ -214,38 +212,8 @@ def build_mosaic(
             first = np.asarray(next(it))
         except StopIteration:
             raise ValueError("build_mosaic: no frames") from None
-        height, width = first.shape[:2]
-    else:
-        width, height = frame_size
-    r2m, wm, hm = mosaic_geometry(motion, width, height, cfg)
-    polys, usable = _footprints(motion, r2m, width, height)
-    cells = _Cells(wm, hm, max(1, int(cfg.selection_cell_px)))
-    counts = np.zeros(cells.count, np.int64)
-    for k in np.flatnonzero(usable):
-        counts[cells.covered(polys[k])] += 1
-    budget = max(1, min(cfg.reservoir_frames, cfg.reservoir_bytes // max(1, width * height * 4)))
-    k_samples = max(1, cfg.samples_per_pixel)
-    chosen = _schedule(cells, polys, usable, counts, k_samples)
-    while chosen.sum() > budget and k_samples > 1:
-        k_samples -= 1 if k_samples <= 8 else max(1, k_samples // 6)
-        chosen = _schedule(cells, polys, usable, counts, k_samples)
-    if chosen.sum() > budget:  # even one run per cell is too much: thin evenly
-        idx = np.flatnonzero(chosen)
-        keep = idx[np.linspace(0, len(idx) - 1, budget).round().astype(int)]
-        chosen[:] = False
-        chosen[keep] = True
-
-    shape = (height, width)
-    kernel = None
-    if cfg.mask_dilation_px > 0:
-        r = int(cfg.mask_dilation_px)
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    # Validity: inside the frame by `border_px` (resampling there reads outside it), no mover.
-    inside = np.zeros(shape, np.uint8)
-    b = int(np.ceil(cfg.border_px))
-    inside[b:height - b, b:width - b] = 255
-    reservoir: list[tuple[int, np.ndarray, np.ndarray]] = []
-    k = 0
+        frame_size = (first.shape[1], first.shape[0])
+    builder = MosaicBuilder(motion, frame_size, config)
 
     def frames_all():
         if first is not None:
@@ -253,32 +221,93 @@ def build_mosaic(
         yield from it
 
     for frame in frames_all():
-        if k >= t_count:
-            raise ValueError(f"more frames than the motion's {t_count}")
-        frame = _check_frame(frame, shape)
         mask = None
         if mit is not None:
             try:
-                mask = np.asarray(next(mit), dtype=bool)
+                mask = next(mit)
             except StopIteration:
-                raise ValueError(f"masks ended at frame {k}, before the frames") from None
+                raise ValueError(f"masks ended at frame {builder.offered}, before the frames") from None
+        builder.offer(frame, mask)
+        if progress is not None:
+            progress(builder.offered, motion.frame_count)
+    return builder.finish(workers)
+
+
+class MosaicBuilder:
+    """A mosaic built from frames offered one at a time, in order (`build_mosaic`'s steps 1–4).
+
+    `offer(frame, mask)` for every frame of the shot, then `finish(workers)`. Only the frames of
+    the reservoir are kept, so a pass that has the frames and their mover masks at hand anyway
+    (preprocess's mover detection) collects the final mosaic's samples without a pass of its
+    own; the mosaic is the same as `build_mosaic`'s over the same frames and masks.
+    """
+
+    def __init__(self, motion: CameraMotion, frame_size: tuple[int, int], config: MosaicConfig | None = None):
+        cfg = config or MosaicConfig()
+        self.motion, self.config = motion, cfg
+        self.width, self.height = width, height = frame_size
+        self.r2m, self.wm, self.hm = mosaic_geometry(motion, width, height, cfg)
+        self.polys, self.usable = _footprints(motion, self.r2m, width, height)
+        cells = _Cells(self.wm, self.hm, max(1, int(cfg.selection_cell_px)))
+        counts = np.zeros(cells.count, np.int64)
+        for k in np.flatnonzero(self.usable):
+            counts[cells.covered(self.polys[k])] += 1
+        budget = max(1, min(cfg.reservoir_frames, cfg.reservoir_bytes // max(1, width * height * 4)))
+        k_samples = max(1, cfg.samples_per_pixel)
+        chosen = _schedule(cells, self.polys, self.usable, counts, k_samples)
+        while chosen.sum() > budget and k_samples > 1:
+            k_samples -= 1 if k_samples <= 8 else max(1, k_samples // 6)
+            chosen = _schedule(cells, self.polys, self.usable, counts, k_samples)
+        if chosen.sum() > budget:  # even one run per cell is too much: thin evenly
+            idx = np.flatnonzero(chosen)
+            keep = idx[np.linspace(0, len(idx) - 1, budget).round().astype(int)]
+            chosen[:] = False
+            chosen[keep] = True
+        self.chosen = chosen
+        self._kernel = None
+        if cfg.mask_dilation_px > 0:
+            r = int(cfg.mask_dilation_px)
+            self._kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        # Validity: inside the frame by `border_px` (resampling there reads outside it), no mover.
+        self._inside = np.zeros((height, width), np.uint8)
+        b = int(np.ceil(cfg.border_px))
+        self._inside[b:height - b, b:width - b] = 255
+        self._reservoir: list[tuple[int, np.ndarray, np.ndarray]] = []
+        self.offered = 0
+
+    def wants(self, k: int) -> bool:
+        """Whether frame k goes into the reservoir (the others are only counted)."""
+        return bool(self.chosen[k] and self.usable[k])
+
+    def offer(self, frame: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """The next frame (uint8 (H, W, 3)) and its bool (H, W) mover mask, or None."""
+        k = self.offered
+        if k >= self.motion.frame_count:
+            raise ValueError(f"more frames than the motion's {self.motion.frame_count}")
+        shape = (self.height, self.width)
+        frame = _check_frame(frame, shape)
+        if mask is not None:
+            mask = np.asarray(mask, dtype=bool)
             if mask.shape != shape:
                 raise ValueError(f"mask {k} is {mask.shape}, frames are {shape}")
-        if chosen[k] and usable[k]:
-            valid = inside
+        if self.wants(k):
+            valid = self._inside
             if mask is not None and mask.any():
                 m8 = mask.astype(np.uint8)
-                if kernel is not None:
-                    m8 = cv2.dilate(m8, kernel)
-                valid = np.where(m8 > 0, 0, inside).astype(np.uint8)
-            reservoir.append((k, frame.copy(), valid))
-        k += 1
-        if progress is not None:
-            progress(k, t_count)
-    if k != t_count:
-        raise ValueError(f"got {k} frames, the motion has {t_count}")
-    image, covered = _robust_statistic(reservoir, motion, r2m, polys, wm, hm, width, height, cfg, workers)
-    return Mosaic(_extend_edges(image, covered, cfg.edge_fill_px), covered, r2m)
+                if self._kernel is not None:
+                    m8 = cv2.dilate(m8, self._kernel)
+                valid = np.where(m8 > 0, 0, self._inside).astype(np.uint8)
+            self._reservoir.append((k, frame.copy(), valid))
+        self.offered = k + 1
+
+    def finish(self, workers: int = 2) -> Mosaic:
+        """The mosaic of the frames offered (all of the motion's); the reservoir is released."""
+        if self.offered != self.motion.frame_count:
+            raise ValueError(f"got {self.offered} frames, the motion has {self.motion.frame_count}")
+        reservoir, self._reservoir = self._reservoir, []
+        image, covered = _robust_statistic(reservoir, self.motion, self.r2m, self.polys, self.wm, self.hm,
+                                           self.width, self.height, self.config, workers)
+        return Mosaic(_extend_edges(image, covered, self.config.edge_fill_px), covered, self.r2m)
 
 
 def _extend_edges(image: np.ndarray, covered: np.ndarray, radius: float) -> np.ndarray:
