@@ -206,6 +206,6 @@ class PreprocessConfig:
     never its rotations or zoom, and the plane is rendered to fill the same pixels at any
     depth. The synthetic shots use the same default."""
     exclude_movers_from_mosaic: bool = True
-    """Build the final mosaic with every detected mover masked out (a second mosaic pass); off,
+    """Build the final mosaic with every detected mover masked out (a second statistic); off,
     the first pass's plain robust statistic is kept (faster; a mover that stands still for
     more than half the time it is seen then enters the background)."""

@@ -11,10 +11,12 @@ the number of frames):
    per-pixel median already rejects a walker that covers a pixel less than half the time);
 3. movers: each frame against the first mosaic warped into it, plus the registered previous
    frame (`movers.mover_mask`); the masks stream out (`masks/movers.mkv`) and their blobs into
-   the mover tracker, which then chooses THE walker by walking-like motion;
+   the mover tracker, which then chooses THE walker by walking-like motion; the frames the
+   final mosaic samples are kept with their masks (`mosaic.MosaicBuilder`);
 4. walker: the walker's mask of every frame (the mover regions of its track), streamed out
    (`masks/walker.mkv`), and the head-and-torso similarity pursuit;
-5. final mosaic: the statistic again, every mover masked out (overlapped with pass 4);
+5. final mosaic: the statistic again over the samples pass 3 kept, every mover masked out
+   (overlapped with pass 4; it reads no frames of its own);
 6. the camera: a physical camera fitted to the homographies (`camera_fit.fit_camera`), the
    walker placed in 3-D (`placement.place_walker`), and the background plane put
    `background_behind_walker_m` behind the walking plane (the fit is repeated once at that
