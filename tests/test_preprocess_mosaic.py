@@ -17,7 +17,7 @@ import pytest
 
 from pipeline.colourspace import linear_to_srgb8, srgb8_to_linear
 from stages.preprocess.config import MosaicConfig
-from stages.preprocess.mosaic import build_mosaic, mosaic_geometry, mosaic_in_frame
+from stages.preprocess.mosaic import MosaicBuilder, build_mosaic, mosaic_geometry, mosaic_in_frame
 from stages.preprocess.pixels import apply_homography
 from stages.preprocess.types import CameraMotion
 from tests.test_preprocess_registration import plane_shot
@@ -200,6 +200,36 @@ def test_progress_and_errors():
         build_mosaic(frames[:4], motion_of(truth))
     with pytest.raises(ValueError, match="mask"):
         build_mosaic(frames, motion_of(truth), masks=[np.zeros((H, W), bool)] * 2)
+
+
+def test_builder_keeps_only_its_reservoir_and_checks_the_count():
+    """Preprocess's mover pass offers every frame to a MosaicBuilder: it keeps only the frames
+    its schedule wants (copies: the caller's arrays may change), and refuses a short or long
+    shot as build_mosaic does."""
+    n = 30
+    frames, truth, masks = plane_shot(n, W, H, yaw_deg=0.0)
+    cfg = MosaicConfig(samples_per_pixel=6, reservoir_frames=6)
+    builder = MosaicBuilder(motion_of(truth), (W, H), cfg)
+    wanted = [k for k in range(n) if builder.wants(k)]
+    assert 1 <= len(wanted) <= 6
+    scratch = np.empty_like(frames[0])
+    for frame, mask in zip(frames, masks):
+        scratch[:] = frame
+        builder.offer(scratch, mask)
+        scratch[:] = 0  # what the builder kept must not change with the caller's array
+    assert [k for k, _, _ in builder._reservoir] == wanted
+    mosaic = builder.finish(workers=1)
+    same = build_mosaic(frames, motion_of(truth), cfg, masks)
+    assert np.array_equal(mosaic.image, same.image) and np.array_equal(mosaic.covered, same.covered)
+    with pytest.raises(ValueError, match="more frames"):
+        builder.offer(frames[0])
+    short = MosaicBuilder(motion_of(truth), (W, H), cfg)
+    for frame in frames[:-1]:
+        short.offer(frame)
+    with pytest.raises(ValueError, match=f"got {n - 1} frames"):
+        short.finish()
+    with pytest.raises(ValueError, match="mask"):
+        MosaicBuilder(motion_of(truth), (W, H), cfg).offer(frames[0], np.zeros((H, W + 1), bool))
 
 
 @pytest.mark.slow
