@@ -70,7 +70,7 @@ import numpy as np
 
 from pipeline.camera_model import CameraTrack
 from stages.preprocess.config import CameraFitConfig
-from stages.preprocess.pixels import apply_homography
+from stages.preprocess.pixels import apply_homography, corner_error
 from stages.preprocess.types import CameraMotion, Mosaic
 
 MODELS = ("static", "translation", "rotation", "full")
@@ -498,14 +498,9 @@ def fit_camera(
     far = max(1000.0, 20.0 * plane_depth_m)
     track = CameraTrack(width, height, mats, f, width / 2.0, height / 2.0, clipping=(0.05, far))
     fitted = plane_homographies(track, plane_depth_m)
-    res_ref = np.array([_corner_error(fitted[k], h[k], width, height) for k in range(t_count)])
+    res_ref = np.array([corner_error(fitted[k], h[k], width, height) for k in range(t_count)])
     return CameraFit(track, chosen, residuals[chosen], res_ref, float(f0), estimated, float(plane_depth_m),
                      {n: scores[n] for n in scores})
-
-
-def _corner_error(h_a: np.ndarray, h_b: np.ndarray, width: int, height: int) -> float:
-    corners = np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]])
-    return float(np.max(np.linalg.norm(apply_homography(h_a, corners) - apply_homography(h_b, corners), axis=-1)))
 
 
 def _plane_to_pixels(track: CameraTrack, depth: float) -> np.ndarray:
