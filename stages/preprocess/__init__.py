@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from pipeline.runner import StageContext, StageOutcome, StageSpec
@@ -45,6 +47,23 @@ def _ranges(flags) -> str:
             parts.append(f"{start}" if start == k else f"{start}-{k}")
             start = None
     return ", ".join(parts)
+
+
+@contextmanager
+def _opencv_threads(count: int) -> Iterator[None]:
+    """OpenCV's own thread pool at `count` threads for the block (the process-wide setting is
+    put back after). The passes keep both cores busy with threads of their own, so OpenCV
+    splitting each call over its pool as well only adds handovers: on the real clip the stage
+    took 19 % less CPU and 2 % less wall with single-threaded OpenCV (bench/ab_stage.py, six
+    pairs, an idle host), and wrote the same layer."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(count)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 def run(ctx: StageContext) -> StageOutcome:
@@ -82,7 +101,8 @@ def run(ctx: StageContext) -> StageOutcome:
         return bar.update
 
     try:
-        result = preprocess(source.frames, n, (w, h), fps, height_m, cfg, channels, progress)
+        with _opencv_threads(1):
+            result = preprocess(source.frames, n, (w, h), fps, height_m, cfg, channels, progress)
     except NoWalkerError as exc:
         shutil.rmtree(pending, ignore_errors=True)
         raise BadInputError(f"{source.path}: frames {source.start}:{source.stop}: {exc}; "
