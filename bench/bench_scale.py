@@ -40,7 +40,8 @@ first two this process may use):
 
 Medians over `--repeat` runs (default 3; the 1800-frame rows `--repeat-long`, default 1: each
 is minutes, and they are there for memory and scaling). The machine (CPU model, cores, memory),
-the load average before and after every run and sampled during it, the library versions (ours
+the load average before and after every run and sampled during it, bench/yardstick.py's time
+just before every run (the host's speed: it swings up to 2× between hours), the library versions (ours
 and the peer's) and the git commit with the working tree's modified files are recorded. JSON to
 bench/results/scale.json (quick: scale_quick.json) and a short table on stdout.
 
@@ -76,6 +77,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import yardstick  # after the path: it lives next to this script
+
 CLIP = REPO.parent / "shared" / "data" / "video" / "sports2d_demo.mp4"
 PROBE = REPO / "bench" / "capture_probe.py"
 PEER = REPO / "bench" / "peer_mediapipe.py"
@@ -259,6 +263,9 @@ def plan(quick: bool) -> list[Row]:
 
 
 def capture_once(video: Path, out: Path, max_size: int | None, workdir: Path, tag: str) -> dict:
+    # The host's speed just before the run (bench/yardstick.py): the same code runs up to twice
+    # as fast in one hour as in another on this shared host, and this says which hour it was.
+    stick = yardstick.measure()
     record = workdir / f"{tag}.probe.json"
     cmd = [sys.executable, str(PROBE), str(record), "--", str(video), "-o", str(out)]
     if max_size:
@@ -267,7 +274,8 @@ def capture_once(video: Path, out: Path, max_size: int | None, workdir: Path, ta
     result = {"rc": child.rc, "wall_s": child.wall_s, "cpu_s": child.cpu_s, "peak_rss_mib": child.peak_mib,
               "peak_tree_rss_mib": child.peak_tree_mib, "maxrss_largest_mib": child.maxrss_largest_mib,
               "ru_maxrss_mib": child.ru_maxrss_mib,
-              "load_before": child.load_before, "load_after": child.load_after, "load_samples": child.load_samples}
+              "load_before": child.load_before, "load_after": child.load_after, "load_samples": child.load_samples,
+              "yardstick_s": stick}
     if child.rc != 0 or not (out / "run.json").is_file():
         result["error"] = _last_line(child.stderr)[:300]
         return result
@@ -325,7 +333,7 @@ def summarise_row(row: Row, runs: list[dict]) -> dict:
     ok = [r for r in runs if "error" not in r]
     med = {k: _median(ok, k) for k in ("stages_fps", "wall_fps", "stages_cpu_s_per_frame", "cpu_s_per_frame",
                                         "peak_rss_mib", "peak_tree_rss_mib", "maxrss_largest_mib", "wall_s",
-                                        "cores_busy")}
+                                        "cores_busy", "yardstick_s")}
     med["stages"] = {s: {k: _median(ok, "stages", s, k) for k in ("fps", "seconds", "cpu_s_per_frame",
                                                                   "maxrss_after_mib")}
                      for s in STAGES if ok and s in ok[0].get("stages", {})}
@@ -507,7 +515,7 @@ def print_table(result: dict) -> None:
           f"load 1-min during: min {_fmt(load['min'], '.2f')} median {_fmt(load['median'], '.2f')} "
           f"max {_fmt(load['max'], '.2f')}")
     head = (f"{'row':<26}{'input':>10}{'proc':>9}{'n':>6}" + "".join(f"{s[:6]:>8}" for s in STAGES)
-            + f"{'stages':>8}{'wall':>7}{'cpu s/f':>9}{'busy':>6}{'RSS MiB':>9}{'walker':>8}")
+            + f"{'stages':>8}{'wall':>7}{'cpu s/f':>9}{'busy':>6}{'RSS MiB':>9}{'walker':>8}{'ystick':>8}")
     print(head)
     for row in result["rows"]:
         md = row["median"]
@@ -519,12 +527,14 @@ def print_table(result: dict) -> None:
                 + f"{_fmt(md['peak_rss_mib'], '.0f'):>9}")
         present = md.get("quality", {}).get("walker_present_fraction")
         line += f"{_fmt(None if present is None else 100 * present, '.0f'):>7}%"
+        line += f"{_fmt(md.get('yardstick_s'), '.3f'):>8}"
         if row["failed"]:
             line += f"  ({row['failed']}/{row['repeats']} failed)"
         print(line)
     print("(fps per stage and for the four stages together; wall = the whole `walkcap capture` process; "
           "cpu s/f = CPU seconds per frame of its process tree; busy = its CPU s / wall s, 2 = both cores; "
-          "walker = frames where preprocess found the walker)")
+          "walker = frames where preprocess found the walker; ystick = bench/yardstick.py's seconds before the runs, "
+          "the host's speed then: smaller is faster)")
     peer = result.get("peer")
     if peer and "median" in peer:
         for p in ("full", "crop"):
@@ -648,7 +658,8 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"  {row.name} run {r}: " + ", ".join(f"{s} {v['fps']:.1f}" for s, v in res["stages"].items())
                           + f" fps; stages {res['stages_fps']:.1f} fps, wall {res['wall_s']:.0f} s, "
                           f"{res['cpu_s_per_frame']:.3f} CPU s/frame, peak {res['peak_rss_mib']:.0f} MiB, "
-                          f"load {res['load_before'][0]:.2f}->{res['load_after'][0]:.2f}", flush=True)
+                          f"load {res['load_before'][0]:.2f}->{res['load_after'][0]:.2f}, "
+                          f"yardstick {res['yardstick_s']:.3f} s", flush=True)
                 if row.source == "clip" and r == 0 and "error" not in res:
                     clip_run = out  # kept for the peer's boxes and the render
                 elif out.exists():
