@@ -169,6 +169,7 @@ def _map_points(h: np.ndarray, points: Iterable[Sequence[float]]) -> list[tuple[
     for x, y in points:
         x, y = float(x), float(y)
         w = g * x + k * y + m
+        w = w if w != 0.0 else 1e-300  # on the horizon: far away, not a ZeroDivisionError
         out.append(((a * x + b * y + c) / w, (d * x + e * y + f) / w))
     return out
 
