@@ -100,8 +100,8 @@ def main(argv: list[str]) -> int:
         print(f"{args.stage}: wall {[round(w, 2) for w in walls]} s, median {wall:.2f} s = {n / wall:.1f} fps; "
               f"CPU median {cpu:.2f} s; load {os.getloadavg()}")
         record = {"stage": args.stage, "frames": n, "wall_s": walls, "cpu_s": cpus, "load": os.getloadavg()}
-        fps = sorted(n / w for w in walls)
         if args.target_fps is not None:
+            fps = sorted(n / w for w in walls)
             print(f"  fps over the runs: min {fps[0]:.1f}, median {statistics.median(fps):.1f}, max {fps[-1]:.1f}; "
                   f"{sum(f >= args.target_fps for f in fps)} of {len(fps)} at >= {args.target_fps:g}")
         if sticks:

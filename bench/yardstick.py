@@ -3,7 +3,8 @@
     python bench/yardstick.py [--reps N]
 
 This machine is a VM on a shared host, and its speed swings: the same preprocess stage of the
-same code ran at 40 and at 80 fps within an hour, with the VM itself idle. A figure measured
+same code ran at a median of 104.5 fps and, twenty minutes later, of 63.4, with the VM itself
+idle (bench/results/preprocess_series.json, made with `stage_alone.py --yardstick`). A figure measured
 against an absolute target ("≥ 60 fps on this machine") then says as much about the host's hour
 as about the code. The yardstick is timed next to each run (`stage_alone.py --yardstick`), so a
 series of runs shows whether a slow run was a slow host (the yardstick slowed with it) or the

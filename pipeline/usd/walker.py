@@ -109,7 +109,7 @@ def walker_points_world(body: Body, motion: Motion, meshes: list[PartMesh] | Non
     world = local_to_world_matrices(motion.rotations, motion.translations)  # (T, 12, 4, 4)
     out = []
     for j, mesh in enumerate(meshes if meshes is not None else part_meshes(body)):
-        # points @ Rᵀ per frame as a batched matmul: 7× faster than the einsum.
+        # points @ Rᵀ per frame as a batched matmul: several times faster than einsum.
         out.append(mesh.points @ np.swapaxes(world[:, j, :3, :3], 1, 2) + world[:, j, None, :3, 3])
     return np.concatenate(out, axis=1)
 

@@ -54,8 +54,8 @@ def _opencv_threads(count: int) -> Iterator[None]:
     """OpenCV's own thread pool at `count` threads for the block (the process-wide setting is
     put back after). The passes keep both cores busy with threads of their own, so OpenCV
     splitting each call over its pool as well only adds handovers: on the real clip the stage
-    took 19 % less CPU and 2 % less wall with single-threaded OpenCV (bench/ab_stage.py, six
-    pairs, an idle host), and wrote the same layer."""
+    took 19 % less CPU and 2 % less wall with single-threaded OpenCV, and wrote the same layer
+    (`bench/ab_stage.py preprocess RUN VIDEO --base <1343073> --pairs 6`, an idle host)."""
     import cv2
 
     before = cv2.getNumThreads()

@@ -161,8 +161,8 @@ def _apply_batch(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """(T, 3, 3) homographies applied to (T, N, 2) or (N, 2) points → (T, N, 2)."""
     if pts.ndim == 2:
         pts = np.broadcast_to(pts, (h.shape[0],) + pts.shape)
-    # A batched matmul, not einsum: einsum's loop is 7× slower on these small matrices, and
-    # the camera fit's Levenberg-Marquardt applies them thousands of times.
+    # A batched matmul, not einsum: einsum's loop is several times slower on these small
+    # matrices, and the camera fit's Levenberg-Marquardt applies them thousands of times.
     ph = pts @ np.swapaxes(h[..., :, :2], 1, 2) + h[:, None, :, 2]
     return ph[..., :2] / ph[..., 2:3]
 
@@ -192,7 +192,7 @@ def _batch_lm(fun, p0: np.ndarray, iterations: int = 30, eps: float = 1e-6) -> n
             dp[:, j] += eps
             jac[:, :, j] = (fun(dp) - r) / eps
         jac_t = np.swapaxes(jac, 1, 2)
-        jtj = jac_t @ jac  # batched matmuls: 5× faster than the einsums
+        jtj = jac_t @ jac  # batched matmuls: several times faster than einsum here
         g = (jac_t @ r[..., None])[..., 0]
         diag = np.einsum("tii->ti", jtj)
         a = jtj + (lam[:, None] * (diag + 1e-12))[..., None] * np.eye(n_par)

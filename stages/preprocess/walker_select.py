@@ -208,12 +208,12 @@ class MoverTracker:
     def _observe(self, blob: Blob, to_ref: np.ndarray) -> Observation:
         bbox = np.asarray(blob.bbox, dtype=np.float64)
         centroid = np.asarray(blob.centroid, dtype=np.float64)
-        top, bottom = _map_points(to_ref, _bbox_points(blob.bbox))
+        top, bottom, ref_centroid = _map_points(to_ref, (*_bbox_points(blob.bbox), blob.centroid))
         ref_height = math.hypot(bottom[0] - top[0], bottom[1] - top[1])
         height = max(float(bbox[3] - bbox[1]), 1e-9)
         return Observation(
             frame=int(blob.frame), bbox=bbox, centroid=centroid,
-            ref_centroid=np.array(_map_points(to_ref, (blob.centroid,))[0]), ref_height=ref_height,
+            ref_centroid=np.array(ref_centroid), ref_height=ref_height,
             ref_top=top[1], ref_scale=ref_height / height, area=float(blob.area),
             lower_width=float(getattr(blob, "lower_width", np.nan)),
             touches_edge=bool(blob.touches_edge),
@@ -242,7 +242,7 @@ class MoverTracker:
         # The per-candidate arithmetic is on Python floats: a frame has a few blobs and tracks,
         # where numpy's per-call overhead costs more than the arithmetic, and this runs on the
         # thread that hands the mask workers their frames.
-        preds, boxes = [], []
+        preds, boxes, box_floats = [], [], []
         for t in tracks:
             p_ref = t.predict_ref(frame, cfg.velocity_window)
             ((px, py),) = _map_points(h_inv, (p_ref,))
@@ -256,7 +256,8 @@ class MoverTracker:
             ox, oy = (cx - 0.5 * (x0 + x1)) * scale, (cy - 0.5 * (y0 + y1)) * scale
             hx, hy = 0.5 * (x1 - x0) * scale, 0.5 * (y1 - y0) * scale
             preds.append(p_ref)
-            boxes.append(np.array([px - ox - hx, py - oy - hy, px - ox + hx, py - oy + hy]))
+            box_floats.append((px - ox - hx, py - oy - hy, px - ox + hx, py - oy + hy))
+            boxes.append(np.array(box_floats[-1]))
 
         assigned: dict[int, list[int]] = {}
         used = set()
@@ -268,12 +269,11 @@ class MoverTracker:
             for i, t in enumerate(tracks):
                 h_t = max(t.typical("ref_height"), 1e-9)
                 pred_x, pred_y = float(preds[i][0]), float(preds[i][1])
-                box = tuple(float(v) for v in boxes[i])
                 young = 0.15 if len(t.observations) < 5 else 0.0
                 for j, o in enumerate(obs):
                     d = math.hypot(obs_ref[j][0] - pred_x, obs_ref[j][1] - pred_y) / h_t
                     size = abs(math.log(max(o.ref_height, 1e-9) / h_t))
-                    if d <= cfg.gate_heights or _overlap_fraction(obs_box[j], box) > 0.5 and size < max_size:
+                    if d <= cfg.gate_heights or _overlap_fraction(obs_box[j], box_floats[i]) > 0.5 and size < max_size:
                         # A young track yields to an established one on a near tie.
                         cost[i, j] = d + 0.5 * size + young
             # Imported here, not at the top: stages.preprocess.core imports scipy.optimize
