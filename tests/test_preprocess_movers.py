@@ -202,6 +202,27 @@ def test_blobs_follow_the_pixel_convention():
     assert blobs(np.zeros((8, 8), bool), 0) == []
 
 
+def test_coarse_regions_partition_the_mask_and_seeds_select_among_them():
+    from stages.preprocess.movers import _coarse_regions
+
+    rng = np.random.default_rng(5)
+    mask = rng.random((90, 123)) < 0.04  # noise: many regions, some boxes overlapping others
+    mask[20:70, 30:34] = True
+    mask[20:24, 30:90] = True  # an L whose box holds other regions' blocks
+    seeds = rng.random(mask.shape) < 0.01
+    regions = _coarse_regions(mask)
+    rebuilt = np.zeros(mask.shape, int)
+    for x0, y0, x1, y1, sub in regions:
+        rebuilt[y0:y1, x0:x1] += sub
+    assert np.array_equal(rebuilt, mask.astype(int))  # every pixel in exactly one region
+    assert any((mask[y0:y1, x0:x1] & ~sub).any() for x0, y0, x1, y1, sub in regions)  # boxes shared
+    seeded = [r for r in regions if (seeds[r[1]:r[3], r[0]:r[2]] & r[4]).any()]
+    chosen = _coarse_regions(mask, seeds=seeds)
+    assert 0 < len(chosen) < len(regions)
+    assert [r[:4] for r in chosen] == [r[:4] for r in seeded]
+    assert all(np.array_equal(a[4], b[4]) for a, b in zip(chosen, seeded, strict=True))
+
+
 def test_blob_lower_width_measures_the_legs():
     cov = walker_coverage(H, W, 120.0, 30.0, 120.0, np.pi / 2)  # legs fully apart
     apart = blobs(cov >= 0.5, 0)[0]

@@ -198,15 +198,8 @@ def _merge_boxes(boxes: list[tuple[int, int, int, int]], margin: int, w: int, h:
     return [(a[0], a[1], a[2], a[3]) for a in grown]
 
 
-def _coarse_regions(mask: np.ndarray, min_area: int = 1) -> list[tuple[int, int, int, int, np.ndarray]]:
-    """Split a sparse mask into its coarse regions: [(x0, y0, x1, y1, bool sub-mask)].
-
-    Coarse regions too small to hold `min_area` pixels are left out.
-
-    The mask is max-pooled by `_COARSE` and labelled there (8-connected), which costs a
-    sixteenth of labelling the raster; every 8-connected region of the mask lies inside one
-    coarse region, and each sub-mask holds exactly the mask's pixels of its coarse region.
-    """
+def _max_pool(mask: np.ndarray) -> np.ndarray:
+    """uint8 (ceil(H / _COARSE), ceil(W / _COARSE)): 1 where a block holds a pixel of `mask`."""
     h, w = mask.shape
     f = _COARSE
     hc, wc = -(-h // f), -(-w // f)
@@ -215,16 +208,43 @@ def _coarse_regions(mask: np.ndarray, min_area: int = 1) -> list[tuple[int, int,
         padded = np.zeros((hc * f, wc * f), np.uint8)
         padded[:h, :w] = m8
         m8 = padded
-    coarse = (cv2.resize(m8, (wc, hc), interpolation=cv2.INTER_AREA) > 0).view(np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(coarse, connectivity=8)
+    return (cv2.resize(m8, (wc, hc), interpolation=cv2.INTER_AREA) > 0).view(np.uint8)
+
+
+def _coarse_regions(mask: np.ndarray, min_area: int = 1, seeds: np.ndarray | None = None
+                    ) -> list[tuple[int, int, int, int, np.ndarray]]:
+    """Split a sparse mask into its coarse regions: [(x0, y0, x1, y1, bool sub-mask)].
+
+    Coarse regions too small to hold `min_area` pixels are left out, and so are those without
+    a pixel of `seeds` & `mask` when `seeds` (bool, the mask's shape) is given.
+
+    The mask is max-pooled by `_COARSE` and labelled there (8-connected), which costs a
+    sixteenth of labelling the raster; every 8-connected region of the mask lies inside one
+    coarse region, and each sub-mask holds exactly the mask's pixels of its coarse region.
+    """
+    h, w = mask.shape
+    f = _COARSE
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(_max_pool(mask), connectivity=8)
+    # Selected in vectorised tests: a noisy low-threshold mask has a hundred coarse regions a
+    # frame, a quarter of them with a seed, and a Python test each was half of the mask's cost.
+    wanted = stats[:, cv2.CC_STAT_AREA] * (f * f) >= min_area
+    wanted[0] = False
+    if seeds is not None:
+        seeded = np.zeros(n, bool)
+        seeded[labels[_max_pool(seeds & mask) > 0]] = True
+        wanted &= seeded
     out = []
-    # Selected in one vectorised test: a noisy low-threshold mask has thousands of one-cell
-    # coarse regions a frame, and a Python test each was half of the mask's cost.
-    for j in np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * (f * f) >= min_area) + 1:
-        cx, cy, cw, ch = (int(v) for v in stats[j, :4])
+    for j, (cx, cy, cw, ch) in zip(np.flatnonzero(wanted).tolist(), stats[wanted, :4].tolist()):
         x0, y0, x1, y1 = cx * f, cy * f, min(w, (cx + cw) * f), min(h, (cy + ch) * f)
-        own = np.repeat(np.repeat(labels[cy:cy + ch, cx:cx + cw] == j, f, axis=0), f, axis=1)
-        out.append((x0, y0, x1, y1, mask[y0:y1, x0:x1] & own[: y1 - y0, : x1 - x0]))
+        block = labels[cy:cy + ch, cx:cx + cw]
+        sub = mask[y0:y1, x0:x1]
+        # Blocks of label 0 hold no mask pixel: only another region's blocks need masking out.
+        if np.any((block != j) & (block != 0)):
+            own = np.repeat(np.repeat(block == j, f, axis=0), f, axis=1)
+            sub = sub & own[: y1 - y0, : x1 - x0]
+        else:
+            sub = sub.copy()
+        out.append((x0, y0, x1, y1, sub))
     return out
 
 
@@ -240,12 +260,14 @@ def _frame_stats(frame, background, valid, previous, pvalid, cfg: MoverConfig) -
     """Gain and thresholds from a sparse sample of the whole frame (so that a window of it,
     `roi`, is thresholded exactly as the whole frame would be)."""
     step = max(1, int(cfg.sample_step))
-    fs = frame[::step, ::step].astype(np.float32)
-    bs = background[::step, ::step].astype(np.float32)
+    f8 = np.ascontiguousarray(frame[::step, ::step])
+    b8 = np.ascontiguousarray(background[::step, ::step])
     vs = None if valid is None else valid[::step, ::step]
     gain = 1.0
     if cfg.gain_compensation:
-        fsum, bsum = fs.sum(axis=-1), bs.sum(axis=-1)
+        fs, bs = f8.astype(np.float32), b8.astype(np.float32)
+        # Sums of three code values are exact in float32, in any order.
+        fsum, bsum = fs[..., 0] + fs[..., 1] + fs[..., 2], bs[..., 0] + bs[..., 1] + bs[..., 2]
         use = (bsum > 48) & (bsum < 720) & (fsum < 750)
         if vs is not None:
             use &= vs
@@ -253,12 +275,16 @@ def _frame_stats(frame, background, valid, previous, pvalid, cfg: MoverConfig) -
             gain = float(np.clip(median(fsum[use] / bsum[use]), 0.5, 2.0))
         if abs(gain - 1.0) <= 0.005:
             gain = 1.0
-    d = np.abs(fs - gain * bs).max(axis=-1)
+    # Without a gain the differences are whole code values: OpenCV's on uint8 are the same.
+    if gain == 1.0:
+        d = _channel_max(cv2.absdiff(f8, b8)).astype(np.float32)
+    else:
+        d = np.abs(f8.astype(np.float32) - gain * b8.astype(np.float32)).max(axis=-1)
     d = d if vs is None else d[vs]
     sigma = _MAD_TO_SIGMA * median(d) if d.size else 0.0
     t_motion = float("inf")
     if previous is not None:
-        ms = np.abs(fs - previous[::step, ::step].astype(np.float32)).max(axis=-1)
+        ms = _channel_max(cv2.absdiff(f8, np.ascontiguousarray(previous[::step, ::step]))).astype(np.float32)
         if pvalid is not None:
             ms = ms[pvalid[::step, ::step]]
         m_sigma = _MAD_TO_SIGMA * median(ms) if ms.size else 0.0
@@ -368,10 +394,8 @@ def _mask(f, b, valid, p, pvalid, cfg: MoverConfig, stats: _FrameStats, full_sha
     min_area = max(1, int(cfg.min_blob_frac * h * w))
     kept = np.zeros(shape, bool)
     boxes = []
-    for x0, y0, x1, y1, sub_low in _coarse_regions(low, max(1, min_area // 2)):
+    for x0, y0, x1, y1, sub_low in _coarse_regions(low, max(1, min_area // 2), seeds):
         sub_seeds = seeds[y0:y1, x0:x1] & sub_low
-        if not sub_seeds.any():
-            continue
         n, labels, cc_stats, _ = cv2.connectedComponentsWithStats(sub_low.view(np.uint8), connectivity=8)
         keep = np.zeros(n, bool)
         keep[labels[sub_seeds]] = True  # hysteresis: regions holding a seed
