@@ -112,6 +112,8 @@ class _Level:
     """(2, N, 4) steepest-descent images for (da, db, dtx, dty)."""
     informative: np.ndarray
     """(2N,) bool, samples whose template gradient is not negligible."""
+    sd_outer: np.ndarray
+    """(2N, 16) each sample's sd ⊗ sd: the weighted Hessian is then one product, w @ sd_outer."""
     u: np.ndarray
     """(cols,) float32 template x of the grid (template px); points = v × u row-major."""
     v: np.ndarray
@@ -244,7 +246,9 @@ class HeadTorsoPursuit:
             sd = np.stack([gxs * u + gys * v, -gxs * v + gys * u, gxs, gys], axis=-1)
             grad = np.hypot(gxs, gys).ravel()
             informative = grad > 0.1 * max(float(grad.max()), 1e-9)
-            levels.append(_Level(step, blur, p, patch[sel].reshape(2, -1), sd, informative,
+            flat = sd.reshape(-1, 4)
+            outer = (flat[:, :, None] * flat[:, None, :]).reshape(-1, 16)
+            levels.append(_Level(step, blur, p, patch[sel].reshape(2, -1), sd, informative, outer,
                                  du[::step].copy(), dv[::step].copy()))
         self._levels = levels
 
@@ -289,8 +293,11 @@ class HeadTorsoPursuit:
                     # exactly, and their zero residuals would make every edge an outlier.
                     sigma = max(1.4826 * median(np.abs(e[lvl.informative])), cfg.min_sigma)
                     cut = cfg.robust_c * sigma
-                w = np.clip(1.0 - (e / cut) ** 2, 0.0, None) ** 2
-                hess = sd.T @ (sd * w[:, None])
+                r = e / cut
+                w = 1.0 - r * r
+                np.maximum(w, 0.0, out=w)
+                w *= w  # Tukey's biweight (1 - (e/c)²)², 0 beyond the cut
+                hess = (w @ lvl.sd_outer).reshape(4, 4)
                 rhs = sd.T @ (w * e)
                 if scale_prior is not None and cfg.scale_prior > 0:
                     # Inverse composition scales the warp by 1/(1 + da) ≈ 1 - da: the prior
@@ -299,15 +306,17 @@ class HeadTorsoPursuit:
                     lam = cfg.scale_prior * hess[0, 0] / max(s_now * s_now, 1e-12)
                     hess[0, 0] += lam * s_now * s_now
                     rhs[0] += lam * s_now * (s_now - scale_prior)
+                hess.flat[::5] += 1e-9
                 try:
-                    dp = np.linalg.solve(hess + 1e-9 * np.eye(4), rhs)
+                    dp = np.linalg.solve(hess, rhs)
                 except np.linalg.LinAlgError:
                     break
-                md = np.array([[1.0 + dp[0], -dp[1]], [dp[1], 1.0 + dp[0]]])
-                md_inv = np.linalg.inv(md)
+                # The inverse of the similarity [[a, -b], [b, a]] is [[a, b], [-b, a]] / (a² + b²).
+                a, b = 1.0 + dp[0], dp[1]
+                md_inv = np.array([[a, b], [-b, a]]) / (a * a + b * b)
                 m_new = m @ md_inv
                 t_new = t - m_new @ dp[2:]
-                moved = np.abs(_warp_points(m_new, t_new, corners) - _warp_points(m, t, corners)).max()
+                moved = np.abs(corners @ (m_new - m).T + (t_new - t)).max()
                 m, t = m_new, t_new
                 if moved < cfg.converge_px * lvl.step:
                     break
