@@ -168,6 +168,35 @@ def test_wide_pan_far_frames_hold_in_frame_0_pixels():
     assert e0.max() < 0.6, (e0.max(), int(e0.argmax()))
 
 
+def test_corners_tracked_ahead_from_a_nearby_prediction_register_the_same():
+    """register_frames tracks frame k+1's corners while frame k is refined, from a prediction
+    it checks afterwards (SPECULATION_PX): such a flow must give the registration KLT gives from
+    the exact prediction, and a flow of other corners must not be used."""
+    from stages.preprocess.registration import SPECULATION_PX, _Registrar
+
+    frames, _, _ = plane_shot(2, W, H, yaw_deg=[0.0, 1.5], mover=None)
+    cfg = RegistrationConfig()
+    gray = [cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for f in frames]
+    reg = _Registrar(cfg, gray[0])
+    kf = reg.make_keyframe(0, gray[0], gray[0], np.eye(3))
+    to_kf = np.eye(3)  # the prediction "no motion" (the registrar works in OpenCV pixels)
+    exact = reg.track(gray[1], kf, to_kf)
+    nudged = to_kf.copy()
+    nudged[:2, 2] += 0.6 * SPECULATION_PX  # a prediction off by 0.6 of the tolerance
+    ahead = reg.klt(gray[1], kf, nudged)
+    assert ahead is not None and np.array_equal(ahead.inside, reg._in_view(kf, to_kf)[0])
+    reused = reg.track(gray[1], kf, to_kf, ahead)
+    corners = np.array([[0.0, 0.0], [W, 0.0], [W, H], [0.0, H]])
+    moved = np.linalg.norm(apply_homography(reused.to_keyframe, corners) - apply_homography(exact.to_keyframe, corners), axis=1)
+    assert moved.max() < 0.01, moved.max()
+    assert reused.inliers >= exact.inliers - 2
+    # A flow of another corner set (here: of fewer corners) is ignored, not misaligned.
+    other = type(ahead)(ahead.inside.copy(), ahead.tracked, ahead.status)
+    other.inside[np.flatnonzero(other.inside)[0]] = False
+    again = reg.track(gray[1], kf, to_kf, other)
+    assert np.array_equal(again.to_keyframe, exact.to_keyframe)
+
+
 def test_handheld_shake_with_jolts():
     n = 60
     rng = np.random.default_rng(3)

@@ -106,6 +106,26 @@ class _Result:
     """inlier correspondences: frame points (src) and keyframe points (dst)."""
 
 
+@dataclass(frozen=True)
+class _Flow:
+    """`_Registrar.klt`'s answer: the keyframe's corners in view, and where KLT tracked them."""
+
+    inside: np.ndarray
+    """(N,) bool over the keyframe's corners: those in view under the prediction."""
+    tracked: np.ndarray
+    """(inside.sum(), 1, 2) float32 positions in the frame."""
+    status: np.ndarray
+    """(inside.sum(), 1) uint8, 1 where KLT found the corner."""
+
+
+SPECULATION_PX = 1.0
+"""A frame's corners are tracked while the previous frame is still being refined, from the
+prediction that frame's refinement start gives; that flow is used when the refined
+prediction moves the frame corners by at most this (px), else they are tracked again. From
+starts this close, pyramidal KLT converges to the same optimum (within its 0.01 px
+tolerance) for all but the odd corner that MAGSAC rejects either way."""
+
+
 def _gray(frame: np.ndarray, shape: tuple[int, int] | None) -> np.ndarray:
     frame = np.asarray(frame)
     if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
@@ -446,36 +466,25 @@ class _Registrar:
         return scored[:count]
 
     # -- one registration ----------------------------------------------------------------------
-    def track(self, gray: np.ndarray, kf: _Keyframe, to_kf_pred: np.ndarray) -> _Result | None:
-        """KLT from the keyframe (pre-warped into the predicted view) + MAGSAC++."""
+    def track(self, gray: np.ndarray, kf: _Keyframe, to_kf_pred: np.ndarray,
+              flow: _Flow | None = None) -> _Result | None:
+        """KLT from the keyframe (pre-warped into the predicted view) + MAGSAC++.
+
+        `flow`: `klt`'s answer for this very frame and keyframe from a prediction within
+        `SPECULATION_PX` of `to_kf_pred` (tracked ahead while the last frame was refined), or
+        None. It is used only if the same corners are in view under `to_kf_pred`; the gate
+        by the prediction and the fit always use `to_kf_pred`."""
         cfg = self.cfg
         if len(kf.corners) < cfg.min_inliers:
             return None
-        try:
-            from_kf = np.linalg.inv(to_kf_pred)
-        except np.linalg.LinAlgError:
+        view = self._in_view(kf, to_kf_pred)
+        if view is None:
             return None
-        q = _apply(from_kf, kf.corners.astype(np.float64))
-        margin = cfg.klt_window // 2 + 1
-        inside = (q[:, 0] >= margin) & (q[:, 0] < self.w - margin) & (q[:, 1] >= margin) & (q[:, 1] < self.h - margin)
-        if inside.sum() < cfg.min_inliers:
-            return None
-        q = q[inside].astype(np.float32)
+        inside, q = view
+        if flow is None or not np.array_equal(flow.inside, inside):
+            flow = self.klt(gray, kf, to_kf_pred, view)
+        p, st = flow.tracked, flow.status
         c = kf.corners[inside]
-        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, cfg.klt_iterations, 0.01)
-        win = (cfg.klt_window, cfg.klt_window)
-        # Pre-warp the keyframe into the predicted view only when its patches would be
-        # visibly deformed there (zoom, roll, perspective): with a near-translation a tracker
-        # window sees no difference, and the warp is a fifth of the frame's cost.
-        jac = (to_kf_pred[:2, :2] - np.outer(to_kf_pred[:2, 2], to_kf_pred[2, :2])) / to_kf_pred[2, 2]
-        deform = np.abs(jac - np.eye(2)).max() + np.abs(to_kf_pred[2, :2]).max() * max(self.w, self.h)
-        if deform * cfg.klt_window < cfg.prewarp_tolerance_px:
-            p, st, _ = cv2.calcOpticalFlowPyrLK(kf.gray, gray, c, q.copy(), winSize=win, maxLevel=cfg.klt_levels,
-                                                criteria=crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-        else:
-            view = cv2.warpPerspective(kf.gray, to_kf_pred, (self.w, self.h),
-                                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
-            p, st, _ = cv2.calcOpticalFlowPyrLK(view, gray, q, None, winSize=win, maxLevel=cfg.klt_levels, criteria=crit)
         ok = st.reshape(-1) == 1
         if ok.sum() < cfg.min_inliers:
             return None
@@ -490,6 +499,50 @@ class _Registrar:
             if gated is not None:
                 return gated
         return self._fit(p, c, int(inside.sum()))
+
+    def _in_view(self, kf: _Keyframe, to_kf_pred: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(bool mask of the keyframe's corners in view under the prediction, their predicted
+        positions (float32)), or None when too few are."""
+        try:
+            from_kf = np.linalg.inv(to_kf_pred)
+        except np.linalg.LinAlgError:
+            return None
+        q = _apply(from_kf, kf.corners.astype(np.float64))
+        margin = self.cfg.klt_window // 2 + 1
+        inside = (q[:, 0] >= margin) & (q[:, 0] < self.w - margin) & (q[:, 1] >= margin) & (q[:, 1] < self.h - margin)
+        if inside.sum() < self.cfg.min_inliers:
+            return None
+        return inside, q[inside].astype(np.float32)
+
+    def klt(self, gray: np.ndarray, kf: _Keyframe, to_kf_pred: np.ndarray,
+            view: tuple[np.ndarray, np.ndarray] | None = None) -> _Flow | None:
+        """The keyframe's corners in view (`_in_view`, unless given) tracked into `gray` by
+        pyramidal KLT from the prediction. Reads `kf` and the configuration only: safe on
+        another thread while the registration goes on (OpenCV releases the GIL)."""
+        cfg = self.cfg
+        if view is None:
+            if len(kf.corners) < cfg.min_inliers:
+                return None
+            view = self._in_view(kf, to_kf_pred)
+            if view is None:
+                return None
+        inside, q = view
+        c = kf.corners[inside]
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, cfg.klt_iterations, 0.01)
+        win = (cfg.klt_window, cfg.klt_window)
+        # Pre-warp the keyframe into the predicted view only when its patches would be
+        # visibly deformed there (zoom, roll, perspective): with a near-translation a tracker
+        # window sees no difference, and the warp is a fifth of the frame's cost.
+        jac = (to_kf_pred[:2, :2] - np.outer(to_kf_pred[:2, 2], to_kf_pred[2, :2])) / to_kf_pred[2, 2]
+        deform = np.abs(jac - np.eye(2)).max() + np.abs(to_kf_pred[2, :2]).max() * max(self.w, self.h)
+        if deform * cfg.klt_window < cfg.prewarp_tolerance_px:
+            p, st, _ = cv2.calcOpticalFlowPyrLK(kf.gray, gray, c, q.copy(), winSize=win, maxLevel=cfg.klt_levels,
+                                                criteria=crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+        else:
+            view_img = cv2.warpPerspective(kf.gray, to_kf_pred, (self.w, self.h),
+                                           flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+            p, st, _ = cv2.calcOpticalFlowPyrLK(view_img, gray, q, None, winSize=win, maxLevel=cfg.klt_levels, criteria=crit)
+        return _Flow(inside, p, st)
 
     def _fit(self, src: np.ndarray, dst: np.ndarray, attempted: int) -> _Result | None:
         cfg = self.cfg
@@ -593,22 +646,34 @@ def register_frames(
     reg: _Registrar | None = None
     anchors: list[int] = []
     h_prev = h_prev2 = None
-    for k, (gray, blurred, stack) in enumerate(_prepared(frames, cfg.direct_refinement)):
-        if reg is None:
-            reg = _Registrar(cfg, gray)
-            reg.current = reg.make_keyframe(0, gray, blurred, np.eye(3))
-            h_k, r_k, f_k, ref_k = np.eye(3), 0.0, 1.0, True
-            anchors.append(0)
-        else:
-            h_k, r_k, f_k, ref_k, anchor = _register_one(reg, k, gray, blurred, stack, h_prev, h_prev2)
-            anchors.append(anchor)
-        out_h.append(h_k)
-        resid.append(r_k)
-        inlf.append(f_k)
-        refined.append(ref_k)
-        h_prev2, h_prev = h_prev, h_k
-        if progress is not None:
-            progress(k + 1, total)
+    speculated = None
+    prepared = _prepared(frames, cfg.direct_refinement)
+    # One frame of look-ahead: its corners are tracked on a worker while this frame is refined
+    # (SPECULATION_PX).
+    with ThreadPoolExecutor(1) as pool:
+        upcoming = next(prepared, None)
+        k = 0
+        while upcoming is not None:
+            gray, blurred, stack = upcoming
+            upcoming = next(prepared, None)
+            if reg is None:
+                reg = _Registrar(cfg, gray)
+                reg.current = reg.make_keyframe(0, gray, blurred, np.eye(3))
+                h_k, r_k, f_k, ref_k = np.eye(3), 0.0, 1.0, True
+                anchors.append(0)
+            else:
+                ahead = None if upcoming is None else (pool, upcoming[0])
+                h_k, r_k, f_k, ref_k, anchor, speculated = _register_one(reg, k, gray, blurred, stack, h_prev, h_prev2,
+                                                                         speculated, ahead)
+                anchors.append(anchor)
+            out_h.append(h_k)
+            resid.append(r_k)
+            inlf.append(f_k)
+            refined.append(ref_k)
+            h_prev2, h_prev = h_prev, h_k
+            k += 1
+            if progress is not None:
+                progress(k, total)
     if not out_h:
         raise ValueError("register_frames: no frames")
     if cfg.adjust_keyframes:
@@ -624,9 +689,14 @@ def register_frames(
 
 
 def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray, stack: np.ndarray | None,
-                  h_prev: np.ndarray, h_prev2: np.ndarray | None):
+                  h_prev: np.ndarray, h_prev2: np.ndarray | None, speculated: tuple | None = None,
+                  ahead: tuple[ThreadPoolExecutor, np.ndarray] | None = None):
     """Register frame k (its luma, blurred luma and `_gradient_stack`); updates the keyframes.
-    Returns (H_k cv, residual, inlier fraction, refined, anchor keyframe)."""
+
+    `speculated`: what the last call returned for this frame, (keyframe, prediction, future
+    `_Flow`), or None. `ahead`: (a one-thread pool, the next frame's luma), to track the next
+    frame's corners there while this one is refined. Returns (H_k cv, residual, inlier
+    fraction, refined, anchor keyframe, speculation for the next frame or None)."""
     cfg = reg.cfg
     w, h = reg.w, reg.h
     pred = h_prev if h_prev2 is None else _normalise(h_prev @ np.linalg.solve(h_prev2, h_prev))
@@ -634,7 +704,13 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray
         # The last frame jumped (re-acquired by ORB): its velocity is not a motion to go on with.
         pred = h_prev
     kf = reg.current
-    res = reg.track(gray, kf, np.linalg.solve(kf.to_reference, pred))
+    flow = None
+    if speculated is not None:
+        kf_spec, pred_spec, job = speculated
+        tracked = job.result()
+        if kf_spec is kf and tracked is not None and corner_motion(pred_spec, pred, w, h) <= SPECULATION_PX:
+            flow = tracked
+    res = reg.track(gray, kf, np.linalg.solve(kf.to_reference, pred), flow)
     # Suspicious: weak, or far fewer inliers than the frame before (a wrong prediction that a
     # fraction of the corners happened to fit): try the other prediction too.
     suspicious = _weak(res, cfg) or res.inlier_fraction < 0.6 * reg.last_inlier_fraction
@@ -654,7 +730,7 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray
                 if not _weak(res, cfg):
                     break
     if res is None:
-        return pred, float("nan"), 0.0, False, kf.frame
+        return pred, float("nan"), 0.0, False, kf.frame, None
     h_k = _normalise(kf.to_reference @ res.to_keyframe)
 
     # Keyframe hand-off: the frame has moved off its keyframe; a stored keyframe that sees it
@@ -677,6 +753,7 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray
     kf.last_used = k
 
     refined = False
+    following = None
     if cfg.direct_refinement:
         kfs = [kf]
         if ov < cfg.direct_secondary_overlap:
@@ -692,6 +769,14 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray
         # last frames' refined estimates, while the features' jitter by tenths of a pixel, so
         # fewer iterations are left to do (a static real clip: 2.7 a frame instead of 3.6).
         start = pred if corner_motion(pred, h_k, w, h) < cfg.direct_start_agreement_px else h_k
+        if ahead is not None:
+            # The next frame's corners are tracked meanwhile, from the prediction its own call
+            # will make if the refinement stays near its start (after an ORB re-acquisition
+            # the velocity is not used); that call checks it (SPECULATION_PX).
+            pred_next = start if reg.reacquired else _normalise(start @ np.linalg.solve(h_prev, start))
+            pool, gray_next = ahead
+            nkf = reg.current
+            following = (nkf, pred_next, pool.submit(reg.klt, gray_next, nkf, np.linalg.solve(nkf.to_reference, pred_next)))
         out = reg.direct.refine(stack, np.linalg.inv(start), kfs, iterations, converged)
         if out is not None:
             h_d = _normalise(np.linalg.inv(out[0]))
@@ -714,7 +799,7 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray
     if (off or worn) and residual <= cfg.poor_residual_px and res.inliers >= 2 * cfg.min_inliers:
         reg.current = reg.make_keyframe(k, gray, blurred, h_k)
         anchor = k
-    return h_k, residual, inl, refined, anchor
+    return h_k, residual, inl, refined, anchor, following
 
 def _adjust_keyframes(reg: _Registrar) -> dict[int, np.ndarray]:
     """Re-register every pair of kept keyframes that overlap, then move the keyframes (frame 0
