@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import shutil
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -68,15 +69,11 @@ def _opencv_threads(count: int) -> Iterator[None]:
 
 def run(ctx: StageContext) -> StageOutcome:
     """Preprocess `ctx.source` and author this stage's layer into `ctx.stage`."""
-    import numpy as np
-
     from pipeline.errors import BadInputError
     from pipeline.images import write_rgb8
     from pipeline.mask_video import MaskWriter, iter_masks
-    from schemas.body import Body
     from stages.preprocess.config import PreprocessConfig
     from stages.preprocess.core import MaskChannels, NoWalkerError, preprocess
-    from stages.preprocess.usd import author_preprocess_layer, full_raster_camera
 
     cfg = ctx.config if isinstance(ctx.config, PreprocessConfig) else PreprocessConfig()
     source = ctx.source
@@ -117,7 +114,23 @@ def run(ctx: StageContext) -> StageOutcome:
         os.replace(pending / Path(rel).name, ctx.run_dir / rel)
     pending.rmdir()
 
-    write_rgb8(ctx.run_dir / BACKGROUND_FILE, result.mosaic.image)
+    # The PNG encoder (OpenImageIO, without the GIL) runs while the layer is authored.
+    with ThreadPoolExecutor(1) as pool:
+        background = pool.submit(write_rgb8, ctx.run_dir / BACKGROUND_FILE, result.mosaic.image)
+        outcome = _author_and_report(ctx, cfg, result, fps, height_m)
+        background.result()
+    return outcome
+
+
+def _author_and_report(ctx: StageContext, cfg, result, fps: float, height_m: float) -> StageOutcome:
+    """Author this stage's layer into `ctx.stage` from `result` (core.PreprocessResult); the
+    stage's quality figures, per-frame records, warnings and notes."""
+    import numpy as np
+
+    from schemas.body import Body
+    from stages.preprocess.usd import author_preprocess_layer, full_raster_camera
+
+    source = ctx.source
     full = source.info
     camera = full_raster_camera(result.fit.track, full.width, full.height, result.placement.reference_to_world)
     track, motion = result.track, result.motion
