@@ -89,14 +89,14 @@ def test_image_jacobian_and_homography_match_the_camera(forward):
 
 def test_bilinear_sample_and_signed_distance():
     img = np.add.outer(np.arange(20.0), 2 * np.arange(30.0)).astype(np.float32)  # value = y + 2x (indices)
-    v, ok = sample(img[None], np.array([[5.5, 3.5], [10.25, 7.75]]), (0, 0))
+    v, ok = sample(img[..., None], np.array([[5.5, 3.5], [10.25, 7.75]]), (0, 0))
     np.testing.assert_allclose(v[0], [3 + 10, 7.25 + 2 * 9.75], atol=1e-5)
     assert ok.all()
     mask = np.zeros((40, 40), bool)
     mask[10:30, 10:30] = True
     d = signed_distance(mask)
     # Sampled on the pixel edge x = 10 (walkcap coordinates), the zero level set.
-    v, _ = sample(d[None], np.array([[10.0, 20.5], [30.0, 20.5], [5.5, 20.5]]), (0, 0))
+    v, _ = sample(d[..., None], np.array([[10.0, 20.5], [30.0, 20.5], [5.5, 20.5]]), (0, 0))
     np.testing.assert_allclose(v[0], [0.0, 0.0, 4.5], atol=1e-5)  # 4.5 px from the edge
 
 

@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
 from pathlib import Path
 
+from pipeline.opencv_threads import opencv_threads
 from pipeline.runner import StageContext, StageOutcome, StageSpec
 from pipeline.usd.prims import MOVER_MASKS, WALKER_MASKS
 
@@ -48,23 +47,6 @@ def _ranges(flags) -> str:
             parts.append(f"{start}" if start == k else f"{start}-{k}")
             start = None
     return ", ".join(parts)
-
-
-@contextmanager
-def _opencv_threads(count: int) -> Iterator[None]:
-    """OpenCV's own thread pool at `count` threads for the block (the process-wide setting is
-    put back after). The passes keep both cores busy with threads of their own, so OpenCV
-    splitting each call over its pool as well only adds handovers: on the real clip the stage
-    took 19 % less CPU and 2 % less wall with single-threaded OpenCV, and wrote the same layer
-    (`bench/ab_stage.py preprocess RUN VIDEO --base <1343073> --pairs 6`, an idle host)."""
-    import cv2
-
-    before = cv2.getNumThreads()
-    cv2.setNumThreads(count)
-    try:
-        yield
-    finally:
-        cv2.setNumThreads(before)
 
 
 def run(ctx: StageContext) -> StageOutcome:
@@ -98,7 +80,7 @@ def run(ctx: StageContext) -> StageOutcome:
         return bar.update
 
     try:
-        with _opencv_threads(1):
+        with opencv_threads(1):
             result = preprocess(source.frames, n, (w, h), fps, height_m, cfg, channels, progress)
     except NoWalkerError as exc:
         shutil.rmtree(pending, ignore_errors=True)

@@ -63,6 +63,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from pipeline.bilinear import remap_points
 from stages.preprocess.config import RegistrationConfig
 from stages.preprocess.pixels import homography_cv_to_ours
 from stages.preprocess.quantiles import median, percentile
@@ -247,23 +248,9 @@ class _Direct:
         self.denorm = np.linalg.inv(self.norm)
 
     def sample(self, stack: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Bilinear samples (N, 3) of an (H, W, 3) float32 stack at (N, 2) points inside it.
-
-        cv2.remap on float32 data with float maps interpolates with float weights (checked:
-        within 3e-5 of exact bilinear on random data), ten times faster than a numpy gather.
-        """
-        n = len(y)
-        if n < 32_000:
-            mx = np.ascontiguousarray(y[:, 0], dtype=np.float32).reshape(-1, 1)
-            my = np.ascontiguousarray(y[:, 1], dtype=np.float32).reshape(-1, 1)
-        else:  # remap's maps must stay under SHRT_MAX rows: fold the points into rows of 1024
-            rows = -(-n // 1024)
-            mx = np.zeros(rows * 1024, np.float32)
-            my = np.zeros(rows * 1024, np.float32)
-            mx[:n], my[:n] = y[:, 0], y[:, 1]
-            mx, my = mx.reshape(rows, 1024), my.reshape(rows, 1024)
-        out = cv2.remap(stack, mx, my, cv2.INTER_LINEAR).reshape(-1, stack.shape[2])[:n]
-        return out.astype(np.float64)
+        """Bilinear samples (N, 3) of an (H, W, 3) float32 stack at (N, 2) points inside it
+        (`pipeline.bilinear.remap_points`: ten times faster than a numpy gather)."""
+        return remap_points(stack, y[:, 0], y[:, 1]).astype(np.float64)
 
     def refine(
         self, stack: np.ndarray, ref_to_frame: np.ndarray, keyframes: list[_Keyframe], iterations: int,

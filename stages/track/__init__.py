@@ -37,6 +37,7 @@ def run(ctx: StageContext) -> StageOutcome:
 
     from pipeline.errors import BadInputError
     from pipeline.mask_video import iter_stage_masks
+    from pipeline.opencv_threads import opencv_threads
     from pipeline.read_ahead import read_ahead
     from pipeline.usd.prims import WALKER_MASKS
     from stages.track.config import TrackConfig
@@ -60,7 +61,10 @@ def run(ctx: StageContext) -> StageOutcome:
     frames = read_ahead(source.frames(), name="track-frames")
     bar = ctx.progress("track")
     try:
-        result = track(frames, masks, inputs.core, cfg, progress=bar.update)
+        # The tracking's OpenCV calls are small (a remap of a few thousand points): OpenCV's
+        # pool would only add handovers.
+        with opencv_threads(1):
+            result = track(frames, masks, inputs.core, cfg, progress=bar.update)
     except ValueError as exc:
         raise BadInputError(f"track: {exc}") from None
     finally:

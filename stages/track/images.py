@@ -2,8 +2,9 @@
 
 Everything is computed on a crop around the walker (the union of the predicted model and the
 mask, plus a margin) and kept in processing-raster pixel coordinates (walkcap convention: x
-right, y down, origin at the top-left corner; pixel centres at +½). Sampling is bilinear and
-vectorised over points: a frame's few thousand sample points cost a few gathers.
+right, y down, origin at the top-left corner; pixel centres at +½). Sampling is bilinear,
+over all the points at once, by OpenCV's remap (`pipeline.bilinear`), on maps laid out
+channels last.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pipeline.bilinear import remap_points
+
 
 @dataclass(frozen=True)
 class FrameMaps:
@@ -20,9 +23,9 @@ class FrameMaps:
 
     Attributes:
         origin: (x0, y0) integer pixel offset of the crop in the processing raster.
-        intensity: (L, 3, h, w) float32 per level: grey value in [0, 1] and its x, y gradients
+        intensity: (L, h, w, 3) float32 per level: grey value in [0, 1] and its x, y gradients
             (per pixel) of the frame blurred by σ_l.
-        sdf: (3, h, w) float32 or None: the mask's signed distance (pixels, positive outside)
+        sdf: (h, w, 3) float32 or None: the mask's signed distance (pixels, positive outside)
             and its gradients.
         contour: (M, 2) float64 mask-contour pixels (walkcap coordinates), excluding those on
             the image border (a walker cut by the frame edge has no contour there).
@@ -60,8 +63,9 @@ def mask_box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
 
 
 def _with_gradient(img: np.ndarray) -> np.ndarray:
+    """(h, w, 3) float32: the image and its x, y gradients, channels last (`sample`'s layout)."""
     gy, gx = np.gradient(img)
-    return np.stack([img, gx, gy]).astype(np.float32)
+    return np.stack([img, gx, gy], axis=-1).astype(np.float32)
 
 
 def signed_distance(mask: np.ndarray) -> np.ndarray:
@@ -125,26 +129,18 @@ def frame_maps(
 
 
 def sample(maps: np.ndarray, x: np.ndarray, origin: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear samples of (C, h, w) `maps` at pixels x (S, 2) (walkcap coordinates).
+    """Bilinear samples of (h, w, C) float32 `maps` at pixels x (S, 2) (walkcap coordinates);
+    outside the crop, the nearest edge pixel's value.
 
     Returns:
         (values (C, S) float64, valid (S,) bool: inside the crop).
     """
-    c, h, w = maps.shape
-    fx = x[:, 0] - origin[0] - 0.5
-    fy = x[:, 1] - origin[1] - 0.5
+    h, w = maps.shape[:2]
+    fx = x[:, 0] - (origin[0] + 0.5)
+    fy = x[:, 1] - (origin[1] + 0.5)
     valid = (fx >= 0) & (fy >= 0) & (fx <= w - 1) & (fy <= h - 1)
-    fx = np.clip(fx, 0, w - 1.001)
-    fy = np.clip(fy, 0, h - 1.001)
-    ix, iy = fx.astype(np.int64), fy.astype(np.int64)
-    ax, ay = fx - ix, fy - iy
-    flat = maps.reshape(c, -1)
-    i00 = iy * w + ix
-    bx, by = 1 - ax, 1 - ay
-    # take: the same gathers as fancy indexing, a few times faster on (C, h·w) maps.
-    v = (flat.take(i00, axis=1) * (bx * by) + flat.take(i00 + 1, axis=1) * (ax * by)
-         + flat.take(i00 + w, axis=1) * (bx * ay) + flat.take(i00 + w + 1, axis=1) * (ax * ay))
-    return v.astype(np.float64, copy=False), valid
+    v = remap_points(maps, fx, fy, cv2.BORDER_REPLICATE)
+    return v.T.astype(np.float64), valid
 
 
 __all__ = ["FrameMaps", "contour_pixels", "crop_box", "frame_maps", "level_sigma", "mask_box", "sample", "signed_distance"]

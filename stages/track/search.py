@@ -98,11 +98,11 @@ def limb_search(model, q: np.ndarray, mu: np.ndarray, mask: np.ndarray, box: tup
             value = np.empty((len(qs), len(part)))
             inside = np.empty((len(qs), len(part)), dtype=bool)
             x = image_points_batch(qs[::len(mid)], model.body, local[near], part[near], h_parts)
-            v, ok = sample(gain[None], x.reshape(-1, 2), origin)
+            v, ok = sample(gain[..., None], x.reshape(-1, 2), origin)
             value[:, near] = np.repeat(v[0].reshape(len(prox), -1), len(mid), axis=0)
             inside[:, near] = np.repeat(ok.reshape(len(prox), -1), len(mid), axis=0)
             x = image_points_batch(qs, model.body, local[~near], part[~near], h_parts)
-            v, ok = sample(gain[None], x.reshape(-1, 2), origin)
+            v, ok = sample(gain[..., None], x.reshape(-1, 2), origin)
             value[:, ~near] = v[0].reshape(len(qs), -1)
             inside[:, ~near] = ok.reshape(len(qs), -1)
             score = np.where(inside, value, -lam).sum(axis=1) * area
