@@ -51,6 +51,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from pipeline.bilinear import remap_points
 from pipeline.colourspace import linear_to_srgb8, srgb8_to_linear
 from stages.texture.atlas import PartAtlas
 from stages.texture.config import TextureConfig
@@ -127,8 +128,6 @@ class TextureResult:
     frame_gain: np.ndarray
     notes: tuple[str, ...] = field(default=())
 
-
-_REMAP_ROW = 4096
 
 _GAIN_RANGE = 4.0
 """A frame's light gain is clamped to [1/4, 4]: beyond that what the frame shows is not the
@@ -271,16 +270,7 @@ def _bilinear_linear(frame: np.ndarray, xy: np.ndarray) -> np.ndarray:
     x1 = min(int(np.ceil(xy[:, 0].max() + 1.5)), w)
     y1 = min(int(np.ceil(xy[:, 1].max() + 1.5)), h)
     crop = srgb8_to_linear(frame[y0:y1, x0:x1])
-    # cv2.remap takes maps of < 32767 columns: lay the points out in rows of 4096.
-    n = len(xy)
-    rows = -(-n // _REMAP_ROW)
-    mx = np.zeros(rows * _REMAP_ROW, np.float32)
-    my = np.zeros(rows * _REMAP_ROW, np.float32)
-    mx[:n] = xy[:, 0] - 0.5 - x0
-    my[:n] = xy[:, 1] - 0.5 - y0
-    out = cv2.remap(crop, mx.reshape(rows, _REMAP_ROW), my.reshape(rows, _REMAP_ROW), cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape(-1, 3)[:n]
+    return remap_points(crop, xy[:, 0] - 0.5 - x0, xy[:, 1] - 0.5 - y0, cv2.BORDER_REPLICATE)
 
 
 def _fill_unseen(colour: np.ndarray, seen: np.ndarray) -> np.ndarray:
