@@ -198,25 +198,32 @@ def _merge_boxes(boxes: list[tuple[int, int, int, int]], margin: int, w: int, h:
     return [(a[0], a[1], a[2], a[3]) for a in grown]
 
 
-def _max_pool(mask: np.ndarray) -> np.ndarray:
-    """uint8 (ceil(H / _COARSE), ceil(W / _COARSE)): 1 where a block holds a pixel of `mask`."""
+def _block_counts(mask: np.ndarray) -> np.ndarray:
+    """uint8 (ceil(H / _COARSE), ceil(W / _COARSE)): the pixels of `mask` in each block."""
     h, w = mask.shape
     f = _COARSE
     hc, wc = -(-h // f), -(-w // f)
-    m8 = mask.view(np.uint8) * np.uint8(255)  # so that one pixel in a block survives averaging
+    # f² per pixel: the block's average (INTER_AREA, an exact integer factor) is its count.
+    m8 = mask.view(np.uint8) * np.uint8(f * f)
     if (hc * f, wc * f) != (h, w):
         padded = np.zeros((hc * f, wc * f), np.uint8)
         padded[:h, :w] = m8
         m8 = padded
-    return (cv2.resize(m8, (wc, hc), interpolation=cv2.INTER_AREA) > 0).view(np.uint8)
+    return cv2.resize(m8, (wc, hc), interpolation=cv2.INTER_AREA)
+
+
+def _max_pool(mask: np.ndarray) -> np.ndarray:
+    """uint8 (ceil(H / _COARSE), ceil(W / _COARSE)): 1 where a block holds a pixel of `mask`."""
+    return (_block_counts(mask) > 0).view(np.uint8)
 
 
 def _coarse_regions(mask: np.ndarray, min_area: int = 1, seeds: np.ndarray | None = None
                     ) -> list[tuple[int, int, int, int, np.ndarray]]:
     """Split a sparse mask into its coarse regions: [(x0, y0, x1, y1, bool sub-mask)].
 
-    Coarse regions too small to hold `min_area` pixels are left out, and so are those without
-    a pixel of `seeds` & `mask` when `seeds` (bool, the mask's shape) is given.
+    Coarse regions with fewer than `min_area` pixels of the mask are left out (no region of
+    the mask in them can have that area), and so are those without a pixel of `seeds` & `mask`
+    when `seeds` (bool, the mask's shape) is given.
 
     The mask is max-pooled by `_COARSE` and labelled there (8-connected), which costs a
     sixteenth of labelling the raster; every 8-connected region of the mask lies inside one
@@ -224,10 +231,12 @@ def _coarse_regions(mask: np.ndarray, min_area: int = 1, seeds: np.ndarray | Non
     """
     h, w = mask.shape
     f = _COARSE
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(_max_pool(mask), connectivity=8)
+    counts = _block_counts(mask)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats((counts > 0).view(np.uint8), connectivity=8)
     # Selected in vectorised tests: a noisy low-threshold mask has a hundred coarse regions a
-    # frame, a quarter of them with a seed, and a Python test each was half of the mask's cost.
-    wanted = stats[:, cv2.CC_STAT_AREA] * (f * f) >= min_area
+    # frame, a quarter of them with a seed and most of those a few pixels of noise, and a
+    # Python step each was half of the mask's cost.
+    wanted = np.bincount(labels.ravel(), counts.ravel(), minlength=n) >= min_area
     wanted[0] = False
     if seeds is not None:
         seeded = np.zeros(n, bool)
