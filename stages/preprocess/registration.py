@@ -51,6 +51,12 @@ correspondences under the final homography, px) and the inlier fraction; `poor_f
 frames whose registration is not to be trusted. All internal geometry is in OpenCV's pixel
 convention (centres at integers); the result is converted once to walkcap's (corner origin,
 stages.preprocess.pixels). The core is pure: frames come in through an iterable, one at a time.
+
+Two workers keep the second core busy (OpenCV releases the GIL): one prepares the next frames'
+luma and gradients, the other tracks the next frame's corners (step 3) while this frame is
+refined (step 5), from the prediction that this frame's refinement start gives; the next
+frame uses that flow only if its own prediction, from the refined estimate, lies within
+`SPECULATION_PX` of it (otherwise it tracks again), so what is fitted does not depend on it.
 """
 
 from __future__ import annotations
