@@ -56,7 +56,8 @@ Two workers keep the second core busy (OpenCV releases the GIL): one prepares th
 luma and gradients, the other tracks the next frame's corners (step 3) while this frame is
 refined (step 5), from the prediction that this frame's refinement start gives; the next
 frame uses that flow only if its own prediction, from the refined estimate, lies within
-`SPECULATION_PX` of it (otherwise it tracks again), so what is fitted does not depend on it.
+`SPECULATION_PX` of it (otherwise it tracks again): the tracked corners then differ only
+within KLT's own tolerance (the gate and the fit always use the frame's own prediction).
 """
 
 from __future__ import annotations
