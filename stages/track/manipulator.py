@@ -218,15 +218,24 @@ def planar_chain_batch(qs: np.ndarray, body: Body) -> tuple[np.ndarray, np.ndarr
 
 
 def image_points_batch(qs: np.ndarray, body: Body, local: np.ndarray, part: np.ndarray, h_parts: np.ndarray) -> np.ndarray:
-    """(C, S, 2) pixels of part-local points (S, 2) under each of the poses qs (C, 14) (no Jacobian)."""
+    """(C, S, 2) pixels of part-local points (S, 2) under each of the poses qs (C, 14) (no Jacobian).
+
+    Per part, its rigid motion and its plane's homography make one 3×3 per pose, applied to
+    the part's points in one product (a limb search moves one chain: two or three parts)."""
     joints, phi = planar_chain_batch(qs, body)
-    c, s = np.cos(phi)[:, part], np.sin(phi)[:, part]  # (C, S)
-    lx, ly = local[:, 0], local[:, 1]
-    px = joints[:, part, 0] + c * lx - s * ly
-    py = joints[:, part, 1] + s * lx + c * ly
-    h = np.moveaxis(h_parts, 0, -1).take(part, axis=2)  # (3, 3, S): each entry's row contiguous
-    w = h[2, 0] * px + h[2, 1] * py + h[2, 2]
-    return np.stack([(h[0, 0] * px + h[0, 1] * py + h[0, 2]) / w, (h[1, 0] * px + h[1, 1] * py + h[1, 2]) / w], axis=-1)
+    out = np.empty((len(qs), len(part), 2))
+    for j in np.unique(part).tolist():
+        sel = part == j
+        c, s = np.cos(phi[:, j]), np.sin(phi[:, j])
+        rigid = np.zeros((len(qs), 3, 3))
+        rigid[:, 0, 0], rigid[:, 0, 1], rigid[:, 0, 2] = c, -s, joints[:, j, 0]
+        rigid[:, 1, 0], rigid[:, 1, 1], rigid[:, 1, 2] = s, c, joints[:, j, 1]
+        rigid[:, 2, 2] = 1.0
+        pts = np.concatenate([local[sel].T, np.ones((1, int(sel.sum())))])
+        x = (h_parts[j] @ rigid) @ pts  # (C, 3, S_j)
+        out[:, sel, 0] = x[:, 0] / x[:, 2]
+        out[:, sel, 1] = x[:, 1] / x[:, 2]
+    return out
 
 
 def plane_from_image(h: np.ndarray, x: np.ndarray) -> np.ndarray:
