@@ -22,6 +22,8 @@ def remap_points(image: np.ndarray, x: np.ndarray, y: np.ndarray, border: int = 
     mode (constant 0, or cv2.BORDER_REPLICATE: the nearest edge pixel's value)."""
     n = len(x)
     channels = 1 if image.ndim == 2 else image.shape[2]
+    if n == 0:  # remap refuses empty maps
+        return np.zeros((0, channels), np.float32)
     if n < _MAX_ROWS:
         mx = np.ascontiguousarray(x, dtype=np.float32).reshape(-1, 1)
         my = np.ascontiguousarray(y, dtype=np.float32).reshape(-1, 1)

@@ -43,3 +43,4 @@ def test_many_points_fold_into_rows_and_borders_apply():
     assert np.all(remap_points(image, outside, np.array([3.0, 3.0])) == 0.0)  # constant 0
     edge = remap_points(image, outside, np.array([3.0, 3.0]), cv2.BORDER_REPLICATE)
     np.testing.assert_array_equal(edge, image[3, [0, 29]])
+    assert remap_points(image, np.zeros(0), np.zeros(0)).shape == (0, 2)  # no points, no error
