@@ -18,8 +18,8 @@ import shutil
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from pipeline.opencv_threads import opencv_threads
 from pipeline.runner import StageContext, StageOutcome, StageSpec
+from pipeline.threads import opencv_threads
 from pipeline.usd.prims import MOVER_MASKS, WALKER_MASKS
 
 STAGE_VERSION = 5

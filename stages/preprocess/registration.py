@@ -130,8 +130,8 @@ SPECULATION_PX = 1.0
 """A frame's corners are tracked while the previous frame is still being refined, from the
 prediction that frame's refinement start gives; that flow is used when the refined
 prediction moves the frame corners by at most this (px), else they are tracked again. From
-starts this close, pyramidal KLT converges to the same optimum (within its 0.01 px
-tolerance) for all but the odd corner that MAGSAC rejects either way."""
+starts up to this far apart, pyramidal KLT lands within 0.0002 px (p90) of the same answer,
+all but the odd corner that MAGSAC rejects either way (`bench/bench_klt_start.py`, real clip)."""
 
 
 def _gray(frame: np.ndarray, shape: tuple[int, int] | None) -> np.ndarray:
@@ -469,8 +469,6 @@ class _Registrar:
         None. It is used only if the same corners are in view under `to_kf_pred`; the gate
         by the prediction and the fit always use `to_kf_pred`."""
         cfg = self.cfg
-        if len(kf.corners) < cfg.min_inliers:
-            return None
         view = self._in_view(kf, to_kf_pred)
         if view is None:
             return None
@@ -497,6 +495,8 @@ class _Registrar:
     def _in_view(self, kf: _Keyframe, to_kf_pred: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """(bool mask of the keyframe's corners in view under the prediction, their predicted
         positions (float32)), or None when too few are."""
+        if len(kf.corners) < self.cfg.min_inliers:
+            return None
         try:
             from_kf = np.linalg.inv(to_kf_pred)
         except np.linalg.LinAlgError:
@@ -515,11 +515,9 @@ class _Registrar:
         another thread while the registration goes on (OpenCV releases the GIL)."""
         cfg = self.cfg
         if view is None:
-            if len(kf.corners) < cfg.min_inliers:
-                return None
             view = self._in_view(kf, to_kf_pred)
-            if view is None:
-                return None
+        if view is None:
+            return None
         inside, q = view
         c = kf.corners[inside]
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, cfg.klt_iterations, 0.01)

@@ -31,7 +31,6 @@ kilobyte a frame of packed canonical masks, and one batch of canonical frames.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -44,6 +43,7 @@ import numpy as np
 import torch
 
 from pipeline.camera_model import CameraTrack
+from pipeline.threads import pool_threads
 from schemas.body import Body
 from schemas.gait import GaitPrior
 from stages.recognize.config import RecognizeConfig
@@ -87,18 +87,9 @@ PROMINENCE_FULL_WEIGHT = 3.0
 the line fit; flatter curves (an occluded or ambiguous frame) get proportionally less."""
 
 
-@contextlib.contextmanager
-def torch_threads(count: int) -> Iterator[None]:
+def torch_threads(count: int):
     """Run the block with `count` torch CPU threads (0: unchanged), restoring the old count."""
-    if count <= 0:
-        yield
-        return
-    old = torch.get_num_threads()
-    torch.set_num_threads(count)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
+    return pool_threads(torch.get_num_threads, torch.set_num_threads, count)
 
 
 def resolve_device(name: str) -> torch.device:

@@ -37,8 +37,8 @@ def run(ctx: StageContext) -> StageOutcome:
 
     from pipeline.errors import BadInputError
     from pipeline.mask_video import iter_stage_masks
-    from pipeline.opencv_threads import opencv_threads
     from pipeline.read_ahead import read_ahead
+    from pipeline.threads import opencv_threads
     from pipeline.usd.prims import WALKER_MASKS
     from stages.track.config import TrackConfig
     from stages.track.core import track
