@@ -17,7 +17,7 @@ import pytest
 
 from pipeline.colourspace import linear_to_srgb8, srgb8_to_linear
 from stages.preprocess.config import MosaicConfig
-from stages.preprocess.mosaic import MosaicBuilder, build_mosaic, mosaic_geometry, mosaic_in_frame
+from stages.preprocess.mosaic import MosaicBuilder, _shifted, build_mosaic, mosaic_geometry, mosaic_in_frame
 from stages.preprocess.pixels import apply_homography
 from stages.preprocess.types import CameraMotion
 from tests.test_preprocess_registration import plane_shot
@@ -200,6 +200,24 @@ def test_progress_and_errors():
         build_mosaic(frames[:4], motion_of(truth))
     with pytest.raises(ValueError, match="mask"):
         build_mosaic(frames, motion_of(truth), masks=[np.zeros((H, W), bool)] * 2)
+
+
+def test_whole_pixel_shifts_copy_what_the_warps_would_give():
+    """A static camera's tiles skip the warps (`_shifted`): for every kind of shift (inside the
+    crop, over its edges, past it altogether) the copy equals warpPerspective's replicated
+    image and its nearest-neighbour validity."""
+    rng = np.random.default_rng(5)
+    image = rng.integers(0, 65535, (37, 41, 3), dtype=np.uint16)
+    valid = (rng.random((37, 41)) > 0.2).astype(np.uint8)
+    for dx, dy, width, height in [(0, 0, 41, 37), (-3, -2, 30, 30), (1, 1, 41, 37), (-2, 1, 44, 36),
+                                  (5, -7, 20, 40), (-40, 3, 16, 16), (60, 60, 8, 8)]:
+        h_cv = np.array([[1.0, 0, dx], [0, 1.0, dy], [0, 0, 1.0]])
+        want = cv2.warpPerspective(image, h_cv, (width, height), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        want_valid = cv2.warpPerspective(valid, h_cv, (width, height), flags=cv2.INTER_NEAREST,
+                                         borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+        col, val = _shifted(image, valid, (dx, dy), width, height)
+        assert np.array_equal(col, want), (dx, dy)
+        assert val.dtype == bool and np.array_equal(val, want_valid), (dx, dy)
 
 
 def test_builder_keeps_only_its_reservoir_and_checks_the_count():

@@ -533,9 +533,18 @@ def _shifted(image: np.ndarray, valid: np.ndarray, shift: tuple[int, int], width
     outside), over a width × height tile."""
     dx, dy = shift
     h, w = valid.shape
-    if 0 <= -dx and width - dx <= w and 0 <= -dy and height - dy <= h:  # inside: a window
-        win = (slice(-dy, height - dy), slice(-dx, width - dx))
-        return image[win], valid[win] > 0
+    # The part of the tile that the image covers, in image rows and columns.
+    r0, r1 = max(0, -dy), min(h, height - dy)
+    c0, c1 = max(0, -dx), min(w, width - dx)
+    if r0 < r1 and c0 < c1:
+        # The rest is the border: padding (C code) instead of index arrays, which cost 10x as
+        # much; a static camera's mosaic has a margin, so every edge tile comes this way.
+        pads = (r0 + dy, height - (r1 + dy), c0 + dx, width - (c1 + dx))
+        if not any(pads):
+            return image[r0:r1, c0:c1], valid[r0:r1, c0:c1] > 0
+        col = cv2.copyMakeBorder(image[r0:r1, c0:c1], *pads, cv2.BORDER_REPLICATE)
+        val = cv2.copyMakeBorder((valid[r0:r1, c0:c1] > 0).view(np.uint8), *pads, cv2.BORDER_CONSTANT, value=0)
+        return col, val.view(bool)
     ys, xs = np.arange(height) - dy, np.arange(width) - dx
     col = image[np.ix_(np.clip(ys, 0, h - 1), np.clip(xs, 0, w - 1))]
     inside = ((ys >= 0) & (ys < h))[:, None] & ((xs >= 0) & (xs < w))[None, :]
