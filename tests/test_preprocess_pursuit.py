@@ -14,6 +14,8 @@ import cv2
 import numpy as np
 import pytest
 
+from stages.preprocess.config import PreprocessConfig
+from stages.preprocess.core import pursue_walker
 from stages.preprocess.pursuit import HeadTorsoPursuit, choose_template_frame, pursue
 from stages.preprocess.types import WalkerTrack
 from stages.preprocess.walker_config import PursuitConfig
@@ -184,6 +186,30 @@ def test_choose_template_frame_skips_unstable_heights():
     none = WalkerTrack(np.zeros(n, bool), np.zeros(n, bool), np.full((n, 4), np.nan), np.full((n, 2), np.nan), 0, 0.0)
     assert choose_template_frame(none) is None
     assert np.isnan(pursue(((np.zeros((8, 8, 3), np.uint8), np.zeros((8, 8), bool)) for _ in range(n)), none).scale).all()
+
+
+def test_the_walker_pass_reads_one_mover_mask_per_frame_and_closes_the_reader():
+    """Pass 4 reads the mover masks on its worker: a mask too few or too many is an error, and
+    the reader is closed either way."""
+    n = 4
+    track = WalkerTrack(np.zeros(n, bool), np.zeros(n, bool), np.full((n, 4), np.nan), np.full((n, 2), np.nan), 0, 0.0)
+    frames = [np.zeros((24, 32, 3), np.uint8)] * n
+    closed = []
+
+    def reader(count: int):
+        try:
+            yield from [np.zeros((24, 32), bool)] * count
+        finally:
+            closed.append(count)
+
+    written = []
+    _, areas = pursue_walker(frames, reader(n), track, [[]] * n, PreprocessConfig(), written.append)
+    assert len(written) == n and not areas.any()
+    with pytest.raises(ValueError, match="3 mover masks for 4 frames"):
+        pursue_walker(frames, reader(n - 1), track, [[]] * n, PreprocessConfig(), written.append)
+    with pytest.raises(ValueError, match="more mover masks"):
+        pursue_walker(frames, reader(n + 1), track, [[]] * n, PreprocessConfig(), written.append)
+    assert closed == [n, n - 1, n + 1]
 
 
 def test_frames_must_increase(drawn):

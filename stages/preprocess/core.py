@@ -186,15 +186,22 @@ def pursue_walker(
     pursuit = HeadTorsoPursuit(track, cfg.pursuit)
     n = len(track.present)
     areas = np.zeros(n, np.int64)
+    masks = iter(mover_masks)
 
-    def mask_of(k: int, movers: np.ndarray) -> np.ndarray:
+    def mask_of(k: int) -> np.ndarray:
+        # The mover mask is read (decoded) here too, not by the pursuit's thread: a fifth of
+        # the pass's time there. One worker takes the jobs in order, so it reads them in order.
+        movers = next(masks, None)
+        if movers is None:
+            raise ValueError(f"pursue_walker: {k} mover masks for {n} frames")
         if not track.present[k]:
             return np.zeros_like(movers)
         return solid_silhouette(walker_mask(movers, mover_blobs[k], track, k),
                                 cfg.walker.solid_close_frac, cfg.walker.solid_hole_frac)
 
     # The pursuit is sequential; the walker's masks are not: a worker computes them a few
-    # frames ahead (OpenCV releases the GIL), and the pursuit takes them in order.
+    # frames ahead (OpenCV and the mask decoder release the GIL), and the pursuit takes them in
+    # order.
     ahead = 4
     pending: deque = deque()
 
@@ -207,13 +214,20 @@ def pursue_walker(
         if progress is not None:
             progress(k + 1, n)
 
-    with ThreadPoolExecutor(1) as pool:
-        for k, (frame, movers) in enumerate(zip(frames, mover_masks, strict=True)):
-            pending.append((k, frame, pool.submit(mask_of, k, movers)))
-            if len(pending) >= ahead:
+    try:
+        with ThreadPoolExecutor(1) as pool:
+            for k, frame in enumerate(frames):
+                pending.append((k, frame, pool.submit(mask_of, k)))
+                if len(pending) >= ahead:
+                    take_one()
+            while pending:
                 take_one()
-        while pending:
-            take_one()
+        if next(masks, None) is not None:
+            raise ValueError(f"pursue_walker: more mover masks than the {n} frames")
+    finally:
+        close = getattr(masks, "close", None)
+        if close is not None:
+            close()  # the mask reader's file, also when the pass stops early
     return pursuit.result(), areas
 
 
