@@ -17,6 +17,7 @@ from stages.preprocess.movers import (
     background_spread,
     blobs,
     mover_mask,
+    mover_mask_and_blobs,
     previous_in_frame,
 )
 from stages.preprocess.walker_config import MoverConfig
@@ -200,6 +201,42 @@ def test_blobs_follow_the_pixel_convention():
     assert c.lower_width == 3.0
     assert blobs(mask, 7, min_area=10)[-1].area == 50.0
     assert blobs(np.zeros((8, 8), bool), 0) == []
+
+
+def test_the_mask_with_its_blobs_is_the_mask_and_blobs_of_it(scene):
+    """Pass 3 takes each mask's blobs from the labelling that drops its specks: the same
+    records as `blobs` of the mask, also for movers whose windows merge."""
+    bg, prev, frame, _ = scene
+    busy = frame.copy()
+    for x, y in [(20, 150), (40, 150), (60, 150), (190, 20), (200, 30), (215, 45)]:  # near neighbours
+        busy[y:y + 9, x:x + 7] = (250, 250, 30)
+    for img, previous in ((frame, prev), (busy, prev), (busy, None)):
+        mask, found = mover_mask_and_blobs(img, bg, 4, None, previous)
+        assert np.array_equal(mask, mover_mask(img, bg, None, previous))
+        assert found == blobs(mask, 4) and len(found) >= 1
+    assert len(mover_mask_and_blobs(busy, bg, 4, None, prev)[1]) > len(mover_mask_and_blobs(frame, bg, 4, None, prev)[1])
+
+
+def test_merged_windows_do_not_overlap():
+    """A box that grows by a merge can reach one already passed: merging goes on until no
+    two windows overlap (each region is then in one window)."""
+    from stages.preprocess.movers import _merge_boxes
+
+    # The second and third overlap; their union, not either, overlaps the first.
+    boxes = [(0, 0, 10, 10), (12, 20, 30, 30), (20, 0, 30, 25), (50, 50, 60, 60)]
+    assert _merge_boxes(boxes, 2, 100, 100) == [(0, 0, 32, 32), (48, 48, 62, 62)]
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        xy = rng.integers(0, 90, (8, 2))
+        boxes = [(int(x), int(y), int(x) + int(rng.integers(1, 15)), int(y) + int(rng.integers(1, 15))) for x, y in xy]
+        merged = _merge_boxes(boxes, 3, 100, 100)
+        for i, a in enumerate(merged):
+            for b in merged[i + 1:]:
+                assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3])
+        covered = np.zeros((100, 100), bool)
+        for x0, y0, x1, y1 in merged:
+            covered[y0:y1, x0:x1] = True
+        assert all(covered[y0:y1, x0:x1].all() for x0, y0, x1, y1 in boxes)
 
 
 def test_coarse_regions_partition_the_mask_and_seeds_select_among_them():

@@ -10,7 +10,7 @@ the number of frames):
 2. first mosaic: the robust temporal statistic of the registered frames, no masks yet (the
    per-pixel median already rejects a walker that covers a pixel less than half the time);
 3. movers: each frame against the first mosaic warped into it, plus the registered previous
-   frame (`movers.mover_mask`); the masks stream out (`masks/movers.mkv`) and their blobs into
+   frame (`movers.mover_mask_and_blobs`); the masks stream out (`masks/movers.mkv`) and their blobs into
    the mover tracker, which then chooses THE walker by walking-like motion; the frames the
    final mosaic samples are kept with their masks (`mosaic.MosaicBuilder`);
 4. walker: the walker's mask of every frame (the mover regions of its track), streamed out
@@ -40,8 +40,7 @@ from stages.preprocess.config import PreprocessConfig
 from stages.preprocess.mosaic import MosaicBuilder, build_mosaic, mosaic_in_frame
 from stages.preprocess.movers import (
     background_spread,
-    blobs,
-    mover_mask,
+    mover_mask_and_blobs,
     previous_in_frame,
 )
 from stages.preprocess.placement import Placement, place_walker
@@ -107,7 +106,7 @@ def detect_movers(
     final_mosaic: MosaicBuilder | None = None,
 ) -> tuple[WalkerTrack, list[list]]:
     """Pass 3: every frame's mover mask (handed to `write_mask`), and the walker chosen among
-    them; also every frame's blobs (`movers.blobs`: a few small records a frame), which pass 4
+    them; also every frame's blobs (`movers.blobs` of its mask: a few small records a frame), which pass 4
     needs again for the same masks. Every frame is offered with its mask to `final_mosaic`
     (the mosaic with the movers left out), so that it needs no pass of its own."""
     tracker = MoverTracker(fps, cfg.walker)
@@ -140,8 +139,7 @@ def detect_movers(
         prev = pvalid = None
         if previous is not None:
             prev, pvalid = previous_in_frame(previous, np.linalg.inv(motion.to_reference[k]) @ motion.to_reference[k - 1])
-        mask = mover_mask(frame, bg, valid, prev, cfg.movers, previous_valid=pvalid, spread=spread)
-        return mask, blobs(mask, k)
+        return mover_mask_and_blobs(frame, bg, k, valid, prev, cfg.movers, previous_valid=pvalid, spread=spread)
 
     # The masks are independent per frame (OpenCV and numpy release the GIL): two workers
     # compute them ahead of the tracker, which takes them in order. At most `ahead` frames are

@@ -173,25 +173,63 @@ def _fill_small_holes(mask: np.ndarray, max_area: int) -> np.ndarray:
     return mask | hole[labels]
 
 
-def _drop_specks(mask: np.ndarray, min_area: int) -> np.ndarray:
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+def _drop_specks(mask: np.ndarray, min_area: int, origin: tuple[int, int], full_shape: tuple[int, int],
+                 frame_index: int) -> tuple[np.ndarray, list[MoverBlob]]:
+    """The regions of `mask` (a window at `origin` (x0, y0) of a `full_shape` raster) with at
+    least `min_area` pixels, and their records (`blobs`, from the same labelling)."""
+    _, labels, stats, cents = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
     keep = stats[:, cv2.CC_STAT_AREA] >= min_area
     keep[0] = False
-    return keep[labels]
+    records = _region_records(labels, stats, cents, np.flatnonzero(keep), origin, full_shape, frame_index)
+    return keep[labels], records
+
+
+def _region_records(labels: np.ndarray, stats: np.ndarray, cents: np.ndarray, wanted: np.ndarray,
+                    origin: tuple[int, int], full_shape: tuple[int, int], frame_index: int) -> list[MoverBlob]:
+    """MoverBlobs of the `wanted` labels of one labelling (connectedComponentsWithStats) of a
+    window at `origin` (x0, y0) of a raster of `full_shape` (H, W)."""
+    x0, y0 = origin
+    h, w = full_shape
+    out = []
+    for i in wanted.tolist():
+        x, y, bw, bh, area = (int(v) for v in stats[i])
+        y_low = y + (2 * bh) // 3
+        cols = np.flatnonzero(np.any(labels[y_low:y + bh, x:x + bw] == i, axis=0))
+        gx, gy = x0 + x, y0 + y
+        # The centroid from the region's exact coordinate sums in the raster (OpenCV's is their
+        # quotient in the window, exact to an ulp): the same wherever the window starts.
+        sx, sy = (round(float(c) * area) for c in cents[i])
+        out.append(MoverBlob(
+            frame=int(frame_index),
+            bbox=(float(gx), float(gy), float(gx + bw), float(gy + bh)),
+            area=float(area),
+            centroid=((sx + area * x0) / area + 0.5, (sy + area * y0) / area + 0.5),
+            touches_edge=bool(gx == 0 or gy == 0 or gx + bw == w or gy + bh == h),
+            lower_width=float(cols[-1] - cols[0] + 1) if cols.size else 0.0,
+        ))
+    return out
+
+
+def _largest_first(found: list[MoverBlob]) -> list[MoverBlob]:
+    """Blobs by decreasing area; equal areas top to bottom, then left to right (an order that
+    does not depend on how the mask was split into windows)."""
+    return sorted(found, key=lambda b: (-b.area, b.bbox[1], b.bbox[0], b.centroid))
 
 
 def _merge_boxes(boxes: list[tuple[int, int, int, int]], margin: int, w: int, h: int) -> list[tuple[int, int, int, int]]:
-    """Grow (x0, y0, x1, y1) boxes by `margin`, clip them to the raster, merge those that overlap."""
+    """Grow (x0, y0, x1, y1) boxes by `margin`, clip them to the raster, merge those that
+    overlap until none do (a merged box can reach one already passed)."""
     grown = [[max(0, x0 - margin), max(0, y0 - margin), min(w, x1 + margin), min(h, y1 + margin)]
              for x0, y0, x1, y1 in boxes]
     i = 0
     while i < len(grown):
         a = grown[i]
-        for j in range(i + 1, len(grown)):
+        for j in range(len(grown)):
             b = grown[j]
-            if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
-                grown[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
-                del grown[j]
+            if j != i and a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                grown[min(i, j)] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                del grown[max(i, j)]
+                i = min(i, j)
                 break
         else:
             i += 1
@@ -333,23 +371,11 @@ def mover_mask(
     Returns:
         bool (H, W): True on movers (the walker and any other moving thing).
     """
-    frame = _check_image("frame", frame)
+    frame, background, valid, previous_frame, pvalid, stats, spread = _inputs(
+        frame, background, valid, previous_frame, previous_valid, spread, config)
     shape = frame.shape[:2]
-    background = _check_image("background", background, shape)
-    valid = _check_mask("valid", valid, shape)
-    if valid is not None and valid.all():
-        valid = None
-    pvalid = None
-    if previous_frame is not None:
-        previous_frame = _check_image("previous_frame", previous_frame, shape)
-        pvalid = _check_mask("previous_valid", previous_valid, shape)
-    stats = _frame_stats(frame, background, valid, previous_frame, pvalid, config)
-    if spread is not None and (stats.gain != 1.0 or config.blur_sigma_px > 0 or config.tolerance_px <= 0):
-        spread = None  # the background changes before the difference: its spread with it
-    if spread is not None:
-        spread = _check_image("spread", spread, shape)
     if roi is None:
-        return _mask(frame, background, valid, previous_frame, pvalid, config, stats, shape, spread)
+        return _mask(frame, background, valid, previous_frame, pvalid, config, stats, shape, spread)[0]
     h, w = shape
     rx0, ry0, rx1, ry1 = (float(v) for v in roi)
     gx, gy = 0.25 * (rx1 - rx0) + 8, 0.25 * (ry1 - ry0) + 8
@@ -361,13 +387,55 @@ def mover_mask(
     win = (slice(y0, y1), slice(x0, x1))
     crop = lambda a: None if a is None else np.ascontiguousarray(a[win])
     out[win] = _mask(crop(frame), crop(background), crop(valid), crop(previous_frame), crop(pvalid), config, stats,
-                     shape, crop(spread))
+                     shape, crop(spread))[0]
     return out
 
 
+def mover_mask_and_blobs(
+    frame: np.ndarray,
+    background: np.ndarray,
+    frame_index: int,
+    valid: np.ndarray | None = None,
+    previous_frame: np.ndarray | None = None,
+    config: MoverConfig = MoverConfig(),
+    previous_valid: np.ndarray | None = None,
+    spread: np.ndarray | None = None,
+) -> tuple[np.ndarray, list[MoverBlob]]:
+    """`mover_mask` of the whole frame (the same arguments) and `blobs(mask, frame_index)`,
+    the records taken from the labelling that drops the mask's specks instead of a labelling
+    of their own (a tenth of the mask's cost)."""
+    frame, background, valid, previous_frame, pvalid, stats, spread = _inputs(
+        frame, background, valid, previous_frame, previous_valid, spread, config)
+    return _mask(frame, background, valid, previous_frame, pvalid, config, stats, frame.shape[:2], spread, frame_index)
+
+
+def _inputs(frame, background, valid, previous_frame, previous_valid, spread, config: MoverConfig):
+    """`mover_mask`'s arguments checked, all-True masks as None, and the frame's statistics:
+    (frame, background, valid, previous_frame, previous_valid, _FrameStats, spread)."""
+    frame = _check_image("frame", frame)
+    shape = frame.shape[:2]
+    background = _check_image("background", background, shape)
+    valid = _check_mask("valid", valid, shape)
+    if valid is not None and valid.all():
+        valid = None
+    pvalid = None
+    if previous_frame is not None:
+        previous_frame = _check_image("previous_frame", previous_frame, shape)
+        pvalid = _check_mask("previous_valid", previous_valid, shape)
+        if pvalid is not None and pvalid.all():  # (a static camera's previous frame)
+            pvalid = None
+    stats = _frame_stats(frame, background, valid, previous_frame, pvalid, config)
+    if spread is not None and (stats.gain != 1.0 or config.blur_sigma_px > 0 or config.tolerance_px <= 0):
+        spread = None  # the background changes before the difference: its spread with it
+    if spread is not None:
+        spread = _check_image("spread", spread, shape)
+    return frame, background, valid, previous_frame, pvalid, stats, spread
+
+
 def _mask(f, b, valid, p, pvalid, cfg: MoverConfig, stats: _FrameStats, full_shape: tuple[int, int],
-          spread: np.ndarray | None = None) -> np.ndarray:
-    """The mask of (a window of) a frame; sizes scale with the whole raster `full_shape`."""
+          spread: np.ndarray | None = None, frame_index: int = 0) -> tuple[np.ndarray, list[MoverBlob]]:
+    """The mask of (a window of) a frame, and its regions' records (`blobs`; window
+    coordinates); sizes scale with the whole raster `full_shape`."""
     h, w = full_shape
     shape = f.shape[:2]
     if cfg.blur_sigma_px > 0:
@@ -421,13 +489,18 @@ def _mask(f, b, valid, p, pvalid, cfg: MoverConfig, stats: _FrameStats, full_sha
     out = np.zeros(shape, bool)
     # Steps 6–7 are local, so on windows with this margin they give the whole-frame result.
     margin = _EDGE_WINDOW // 2 + radius + 2
+    found: list[MoverBlob] = []
     for x0, y0, x1, y1 in _merge_boxes(boxes, margin, shape[1], shape[0]):
         sub = kept[y0:y1, x0:x1]
         sub = _refine_edge(sub, diff[y0:y1, x0:x1], edge_floor)
         sub = cv2.morphologyEx(sub.view(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
         sub = _fill_small_holes(sub, max_hole)
-        out[y0:y1, x0:x1] |= _drop_specks(sub, min_area)
-    return out
+        # The windows are apart by more than the closing's reach: each region of the mask lies
+        # in one window, and its record comes from that window's labelling.
+        regions, records = _drop_specks(sub, min_area, (x0, y0), shape, frame_index)
+        out[y0:y1, x0:x1] |= regions
+        found += records
+    return out, _largest_first(found)
 
 
 def previous_in_frame(
@@ -471,24 +544,9 @@ def blobs(mask: np.ndarray, frame_index: int, min_area: int = 1) -> list[MoverBl
     mask = np.asarray(mask)
     if mask.ndim != 2:
         raise ValueError(f"mask: expected bool (H, W), got {mask.dtype} {mask.shape}")
-    h, w = mask.shape
     out: list[MoverBlob] = []
     for x0, y0, _, _, sub in _coarse_regions(mask.astype(bool, copy=False), min_area):
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(sub.view(np.uint8), connectivity=8)
-        for i in range(1, n):
-            x, y, bw, bh, area = (int(v) for v in stats[i])
-            if area < min_area:
-                continue
-            y_low = y + (2 * bh) // 3
-            cols = np.flatnonzero(np.any(labels[y_low:y + bh, x:x + bw] == i, axis=0))
-            gx, gy = x0 + x, y0 + y
-            out.append(MoverBlob(
-                frame=int(frame_index),
-                bbox=(float(gx), float(gy), float(gx + bw), float(gy + bh)),
-                area=float(area),
-                centroid=(float(cents[i, 0]) + x0 + 0.5, float(cents[i, 1]) + y0 + 0.5),
-                touches_edge=bool(gx == 0 or gy == 0 or gx + bw == w or gy + bh == h),
-                lower_width=float(cols[-1] - cols[0] + 1) if cols.size else 0.0,
-            ))
-    out.sort(key=lambda b: -b.area)
-    return out
+        _, labels, stats, cents = cv2.connectedComponentsWithStats(sub.view(np.uint8), connectivity=8)
+        wanted = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= min_area)
+        out += _region_records(labels, stats, cents, wanted[wanted > 0], (x0, y0), mask.shape, frame_index)
+    return _largest_first(out)
