@@ -269,6 +269,26 @@ def test_few_keyframes_still_bounded():
     assert ek.max() < 0.5, ek.max()
 
 
+def test_magnification_is_the_largest_stretch_at_the_corners():
+    """`_magnification` decides which frames get the dense refinement: the largest singular
+    value of the homography's Jacobian over the raster's corners (here against numerical
+    Jacobians and numpy's SVD)."""
+    from stages.preprocess.registration import _frame_corners, _magnification
+
+    assert _magnification(np.diag([2.0, 0.5, 1.0]), 64, 48) == pytest.approx(2.0, rel=1e-12)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        h = np.eye(3) + rng.normal(0.0, 1.0, (3, 3)) * [[0.2, 0.2, 20.0], [0.2, 0.2, 20.0], [2e-4, 2e-4, 0.0]]
+        want = 0.0
+        for x, y in _frame_corners(64, 48):
+            eps = 1e-5
+            jac = np.stack([(apply_homography(h, np.array([[x + eps, y]])) - apply_homography(h, np.array([[x - eps, y]])))[0],
+                            (apply_homography(h, np.array([[x, y + eps]])) - apply_homography(h, np.array([[x, y - eps]])))[0]],
+                           axis=1) / (2 * eps)
+            want = max(want, np.linalg.svd(jac, compute_uv=False)[0])
+        assert _magnification(h, 64, 48) == pytest.approx(want, rel=1e-6)
+
+
 def test_progress_and_generator_input():
     frames, _, _ = plane_shot(8, W, H, yaw_deg=np.linspace(0, 2, 8))
     calls = []

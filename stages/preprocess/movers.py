@@ -326,7 +326,8 @@ def _frame_stats(frame, background, valid, previous, pvalid, cfg: MoverConfig) -
     if gain == 1.0:
         d = _channel_max(cv2.absdiff(f8, b8)).astype(np.float32)
     else:
-        d = np.abs(f8.astype(np.float32) - gain * b8.astype(np.float32)).max(axis=-1)
+        a = np.abs(f8.astype(np.float32) - gain * b8.astype(np.float32))
+        d = np.maximum(np.maximum(a[..., 0], a[..., 1]), a[..., 2])  # (numpy's max over 3 is 20x slower)
     d = d if vs is None else d[vs]
     sigma = _MAD_TO_SIGMA * median(d) if d.size else 0.0
     t_motion = float("inf")

@@ -136,12 +136,15 @@ def _sample_grid(channels: np.ndarray, ox: int, oy: int, m: np.ndarray, t: np.nd
     """Bilinear samples (2, len(v)·len(u)) of crop channels (origin at frame pixel (ox, oy)) at
     the template grid u × v (template px) warped by x' = m·x + t (walkcap frame coordinates).
     The maps are built by broadcasting the two axes, not by transforming every point."""
-    mx = m[0, 0] * u[None, :] + (m[0, 1] * v[:, None] + np.float32(t[0] - 0.5 - ox))
-    my = m[1, 0] * u[None, :] + (m[1, 1] * v[:, None] + np.float32(t[1] - 0.5 - oy))
-    mx = mx.astype(np.float32, copy=False)
-    my = my.astype(np.float32, copy=False)
-    out = [cv2.remap(c, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0) for c in channels]
-    return np.stack(out).reshape(2, -1)
+    # Both maps in one broadcast (float64, the offset rounded to float32 first), then float32.
+    offset = (t - 0.5 - np.array([ox, oy])).astype(np.float32).astype(np.float64)
+    maps = (m[:, 0, None, None] * u[None, None, :] + (m[:, 1, None, None] * v[None, :, None] + offset[:, None, None])
+            ).astype(np.float32)
+    mx, my = maps[0], maps[1]
+    out = np.empty((len(channels), *mx.shape), np.float32)
+    for c, o in zip(channels, out):
+        cv2.remap(c, mx, my, cv2.INTER_LINEAR, dst=o, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return out.reshape(len(channels), -1)
 
 
 def _grid_corners(u: np.ndarray, v: np.ndarray) -> np.ndarray:

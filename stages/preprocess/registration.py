@@ -224,12 +224,15 @@ def _scale_at_centre(h: np.ndarray, width: int, height: int) -> float:
 def _magnification(h: np.ndarray, width: int, height: int) -> float:
     """Largest stretch (Jacobian singular value) of a homography at the raster's corners: how
     many target pixels one source pixel spans there at most."""
-    out = 0.0
-    for x, y in _frame_corners(width, height):
-        q = h @ np.array([x, y, 1.0])
-        jac = (h[:2, :2] - np.outer(q[:2] / q[2], h[2, :2])) / q[2]
-        out = max(out, float(np.linalg.svd(jac, compute_uv=False)[0]))
-    return out
+    corners = _frame_corners(width, height)
+    q = corners @ h[:, :2].T + h[:, 2]  # (4, 3)
+    # Each corner's Jacobian (2, 2), then its largest singular value in closed form (four
+    # SVD calls cost more than the rest of the frame's bookkeeping).
+    jac = (h[None, :2, :2] - (q[:, :2] / q[:, 2:3])[:, :, None] * h[None, 2, :2][:, None, :]) / q[:, 2, None, None]
+    frob = np.einsum("kij,kij->k", jac, jac)
+    det = jac[:, 0, 0] * jac[:, 1, 1] - jac[:, 0, 1] * jac[:, 1, 0]
+    top = 0.5 * (frob + np.sqrt(np.maximum(frob * frob - 4.0 * det * det, 0.0)))
+    return float(np.sqrt(top.max()))
 
 
 def corner_motion(h_a: np.ndarray, h_b: np.ndarray, width: int, height: int) -> float:
