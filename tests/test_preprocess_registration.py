@@ -8,6 +8,7 @@ static Sports2D clip, and a virtual pan-and-zoom camera cut from it with an exac
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache
 from importlib import resources
 
@@ -195,6 +196,21 @@ def test_corners_tracked_ahead_from_a_nearby_prediction_register_the_same():
     other.inside[np.flatnonzero(other.inside)[0]] = False
     again = reg.track(gray[1], kf, to_kf, other)
     assert np.array_equal(again.to_keyframe, exact.to_keyframe)
+    # The worker also fits the corners its own gate kept; the frame takes that fit only for
+    # the very corners its gate keeps (here: a marked fit, to see which one it took).
+    # (From a prediction at the answer, so that the gate applies.)
+    good = exact.to_keyframe
+    fitted = reg.klt_and_fit(gray[1], kf, good)
+    assert fitted.near is not None and fitted.gated is not None
+    assert np.array_equal(reg.track(gray[1], kf, good).to_keyframe, fitted.gated.to_keyframe)
+    own_near = reg._gated(kf, reg._in_view(kf, good), fitted)[2]
+    marked = replace(fitted.gated, to_keyframe=np.full((3, 3), 7.0))
+    assert reg.track(gray[1], kf, good, replace(fitted, near=own_near, gated=marked)) is marked
+    other_near = own_near.copy()
+    other_near[0] = not other_near[0]
+    refitted = reg.track(gray[1], kf, good, replace(fitted, near=other_near, gated=marked))
+    assert refitted is not marked
+    assert np.array_equal(refitted.to_keyframe, reg.track(gray[1], kf, good, replace(fitted, near=None)).to_keyframe)
 
 
 def test_handheld_shake_with_jolts():

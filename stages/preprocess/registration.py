@@ -58,6 +58,9 @@ refined (step 5), from the prediction that this frame's refinement start gives; 
 frame uses that flow only if its own prediction, from the refined estimate, lies within
 `SPECULATION_PX` of it (otherwise it tracks again): the tracked corners then differ only
 within KLT's own tolerance (the gate and the fit always use the frame's own prediction).
+That worker also fits the corners its prediction's gate keeps (step 4); the frame takes
+that fit when its own gate keeps the very same corners (nearly always), and fits them
+itself otherwise.
 """
 
 from __future__ import annotations
@@ -116,7 +119,8 @@ class _Result:
 
 @dataclass(frozen=True)
 class _Flow:
-    """`_Registrar.klt`'s answer: the keyframe's corners in view, and where KLT tracked them."""
+    """`_Registrar.klt`'s answer: the keyframe's corners in view, and where KLT tracked them;
+    with `_Registrar.klt_and_fit`, also the fit of the corners its prediction's gate kept."""
 
     inside: np.ndarray
     """(N,) bool over the keyframe's corners: those in view under the prediction."""
@@ -124,6 +128,11 @@ class _Flow:
     """(inside.sum(), 1, 2) float32 positions in the frame."""
     status: np.ndarray
     """(inside.sum(), 1) uint8, 1 where KLT found the corner."""
+    near: np.ndarray | None = None
+    """(found,) bool over the corners KLT found: those within the gate of the prediction the
+    flow was tracked from, when `gated` was fitted to them; else None."""
+    gated: _Result | None = None
+    """`_Registrar._fit` of the `near` corners (None: it failed)."""
 
 
 SPECULATION_PX = 1.0
@@ -467,33 +476,48 @@ class _Registrar:
               flow: _Flow | None = None) -> _Result | None:
         """KLT from the keyframe (pre-warped into the predicted view) + MAGSAC++.
 
-        `flow`: `klt`'s answer for this very frame and keyframe from a prediction within
-        `SPECULATION_PX` of `to_kf_pred` (tracked ahead while the last frame was refined), or
-        None. It is used only if the same corners are in view under `to_kf_pred`; the gate
-        by the prediction and the fit always use `to_kf_pred`."""
-        cfg = self.cfg
+        `flow`: `klt`'s (or `klt_and_fit`'s) answer for this very frame and keyframe from a
+        prediction within `SPECULATION_PX` of `to_kf_pred` (tracked ahead while the last frame
+        was refined), or None. It is used only if the same corners are in view under
+        `to_kf_pred`; the gate by the prediction always uses `to_kf_pred`, and the flow's fit
+        is taken only for the same gated corners."""
         view = self._in_view(kf, to_kf_pred)
         if view is None:
             return None
-        inside, q = view
-        if flow is None or not np.array_equal(flow.inside, inside):
+        if flow is None or not np.array_equal(flow.inside, view[0]):
             flow = self.klt(gray, kf, to_kf_pred, view)
-        p, st = flow.tracked, flow.status
-        c = kf.corners[inside]
-        ok = st.reshape(-1) == 1
+        found = self._gated(kf, view, flow)
+        if found is None:
+            return None
+        p, c, near, attempted = found
+        if near is not None:
+            # A flow tracked ahead carries the fit of the corners its own gate kept: the same
+            # corners give the same fit (MAGSAC++ is deterministic), so it is not fitted again.
+            same = flow.near is not None and np.array_equal(flow.near, near)
+            gated = flow.gated if same else self._fit(p[near], c[near], attempted)
+            if gated is not None:
+                return gated
+        return self._fit(p, c, attempted)
+
+    def _gated(self, kf: _Keyframe, view: tuple[np.ndarray, np.ndarray], flow: _Flow
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int] | None:
+        """The corners KLT found, as (frame points, keyframe points, the gate: bool of those near
+        their predicted positions (`view`'s) or None when too few are, corners attempted); None
+        when too few were found."""
+        cfg = self.cfg
+        inside, q = view
+        ok = flow.status.reshape(-1) == 1
         if ok.sum() < cfg.min_inliers:
             return None
-        p = p.reshape(-1, 2)[ok].astype(np.float64)
-        c = c[ok].astype(np.float64)
+        p = flow.tracked.reshape(-1, 2)[ok].astype(np.float64)
+        c = kf.corners[inside][ok].astype(np.float64)
         # Gate by the prediction: the background moves smoothly, so its corners land near where
         # the prediction puts them, while a large rigid mover (a car, a bus, a person close to
         # the camera) has a consensus of its own that MAGSAC alone might prefer.
         near = np.linalg.norm(p - q[ok], axis=1) <= cfg.prediction_gate_px
-        if near.sum() >= max(cfg.min_inliers, 0.3 * len(p)):
-            gated = self._fit(p[near], c[near], int(inside.sum()))
-            if gated is not None:
-                return gated
-        return self._fit(p, c, int(inside.sum()))
+        if near.sum() < max(cfg.min_inliers, 0.3 * len(p)):
+            near = None
+        return p, c, near, int(inside.sum())
 
     def _in_view(self, kf: _Keyframe, to_kf_pred: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """(bool mask of the keyframe's corners in view under the prediction, their predicted
@@ -538,6 +562,20 @@ class _Registrar:
                                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
             p, st, _ = cv2.calcOpticalFlowPyrLK(view_img, gray, q, None, winSize=win, maxLevel=cfg.klt_levels, criteria=crit)
         return _Flow(inside, p, st)
+
+    def klt_and_fit(self, gray: np.ndarray, kf: _Keyframe, to_kf_pred: np.ndarray) -> _Flow | None:
+        """`klt`, with the fit of the corners that this prediction's gate keeps attached: the
+        frame's own call (`track`) takes that fit when its own gate keeps the same corners.
+        Pure like `klt` (findHomography's MAGSAC++ is deterministic, on any thread)."""
+        view = self._in_view(kf, to_kf_pred)
+        if view is None:
+            return None
+        flow = self.klt(gray, kf, to_kf_pred, view)
+        found = self._gated(kf, view, flow)
+        if found is None or found[2] is None:
+            return flow
+        p, c, near, attempted = found
+        return replace(flow, near=near, gated=self._fit(p[near], c[near], attempted))
 
     def _fit(self, src: np.ndarray, dst: np.ndarray, attempted: int) -> _Result | None:
         cfg = self.cfg
@@ -771,7 +809,7 @@ def _register_one(reg: _Registrar, k: int, gray: np.ndarray, blurred: np.ndarray
             pred_next = start if reg.reacquired else _normalise(start @ np.linalg.solve(h_prev, start))
             pool, gray_next = ahead
             nkf = reg.current
-            following = (nkf, pred_next, pool.submit(reg.klt, gray_next, nkf, np.linalg.solve(nkf.to_reference, pred_next)))
+            following = (nkf, pred_next, pool.submit(reg.klt_and_fit, gray_next, nkf, np.linalg.solve(nkf.to_reference, pred_next)))
         out = reg.direct.refine(stack, np.linalg.inv(start), kfs, iterations, converged)
         if out is not None:
             h_d = _normalise(np.linalg.inv(out[0]))
