@@ -2,8 +2,9 @@
 
 cv2.remap on float32 data with float32 maps interpolates with float weights (no 1/32-pixel
 quantisation, unlike its 8-bit paths), at a fraction of the cost of four numpy gathers and
-their weights; it releases the GIL. Its maps are images: the points are laid out as one
-column, or folded into rows of 1024 when a column would pass remap's limit of SHRT_MAX rows.
+their weights; it releases the GIL. Its maps are images: the points are laid out as one row
+(remap's cost goes with its rows: a column of the same points takes 2-3x as long), or folded
+into rows of 1024 past remap's limit of SHRT_MAX columns. The samples are the same either way.
 """
 
 from __future__ import annotations
@@ -12,8 +13,8 @@ import cv2
 import numpy as np
 
 _FOLD = 1024
-_MAX_ROWS = 32_000
-"""Below remap's SHRT_MAX (32767) rows."""
+_MAX_WIDTH = 32_000
+"""Below remap's SHRT_MAX (32767) columns."""
 
 
 def remap_points(image: np.ndarray, x: np.ndarray, y: np.ndarray, border: int = cv2.BORDER_CONSTANT) -> np.ndarray:
@@ -24,9 +25,9 @@ def remap_points(image: np.ndarray, x: np.ndarray, y: np.ndarray, border: int = 
     channels = 1 if image.ndim == 2 else image.shape[2]
     if n == 0:  # remap refuses empty maps
         return np.zeros((0, channels), np.float32)
-    if n < _MAX_ROWS:
-        mx = np.ascontiguousarray(x, dtype=np.float32).reshape(-1, 1)
-        my = np.ascontiguousarray(y, dtype=np.float32).reshape(-1, 1)
+    if n < _MAX_WIDTH:
+        mx = np.ascontiguousarray(x, dtype=np.float32).reshape(1, -1)
+        my = np.ascontiguousarray(y, dtype=np.float32).reshape(1, -1)
     else:
         rows = -(-n // _FOLD)
         mx = np.zeros(rows * _FOLD, np.float32)

@@ -34,7 +34,7 @@ def test_samples_are_bilinear_with_float_weights():
 def test_many_points_fold_into_rows_and_borders_apply():
     rng = np.random.default_rng(4)
     image = rng.random((30, 30, 2)).astype(np.float32)
-    n = 70_001  # past remap's limit of SHRT_MAX map rows: folded
+    n = 70_001  # past remap's limit of SHRT_MAX map columns: folded
     x, y = rng.uniform(0, 28.9, n), rng.uniform(0, 28.9, n)
     folded = remap_points(image, x, y)
     assert folded.shape == (n, 2)
@@ -44,3 +44,13 @@ def test_many_points_fold_into_rows_and_borders_apply():
     edge = remap_points(image, outside, np.array([3.0, 3.0]), cv2.BORDER_REPLICATE)
     np.testing.assert_array_equal(edge, image[3, [0, 29]])
     assert remap_points(image, np.zeros(0), np.zeros(0)).shape == (0, 2)  # no points, no error
+
+
+def test_a_row_of_points_samples_as_a_column_would():
+    """The points are laid out as one row (the fast layout): the same samples as a column."""
+    rng = np.random.default_rng(5)
+    image = rng.random((50, 70, 3)).astype(np.float32)
+    x, y = rng.uniform(-2, 71, 3000).astype(np.float32), rng.uniform(-2, 51, 3000).astype(np.float32)
+    column = cv2.remap(image, x.reshape(-1, 1), y.reshape(-1, 1), cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_CONSTANT, borderValue=0.0).reshape(-1, 3)
+    np.testing.assert_array_equal(remap_points(image, x, y), column)
