@@ -140,7 +140,8 @@ def _sample_grid(channels: np.ndarray, ox: int, oy: int, m: np.ndarray, t: np.nd
     offset = (t - 0.5 - np.array([ox, oy])).astype(np.float32).astype(np.float64)
     maps = (m[:, 0, None, None] * u[None, None, :] + (m[:, 1, None, None] * v[None, :, None] + offset[:, None, None])
             ).astype(np.float32)
-    mx, my = maps[0], maps[1]
+    # One row of samples: remap's cost goes with its map's rows (pipeline.bilinear).
+    mx, my = maps[0].reshape(1, -1), maps[1].reshape(1, -1)
     out = np.empty((len(channels), *mx.shape), np.float32)
     for c, o in zip(channels, out):
         cv2.remap(c, mx, my, cv2.INTER_LINEAR, dst=o, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
