@@ -417,8 +417,10 @@ def _median_inlier_mean(cols: np.ndarray, valid: np.ndarray, tol_codes: float) -
     v = valid.reshape(n, h * w) if dense else valid.reshape(n, h * w)[:, idx]
     cnt = count if dense else count[idx]
     p = len(cnt)
-    # Invalid samples carry 65535 (they sort last): an OR with an all-ones word where invalid.
-    q = c | ((~v).view(np.uint8).astype(np.uint16) * np.uint16(65535))[..., None]
+    # Invalid samples carry 65535 (they sort last): an OR with an all-ones word where invalid,
+    # its three channels interleaved by OpenCV (numpy's broadcast over the axis of 3 took 3x as long).
+    ones = (~v).view(np.uint8).astype(np.uint16) * np.uint16(65535)
+    q = c | cv2.merge([ones, ones, ones]).reshape(c.shape)
     lo = (np.maximum(cnt, 1) - 1) // 2
     hi = np.maximum(cnt, 1) // 2
     med_lo, med_hi = _order_statistics(q, lo, hi)
