@@ -442,7 +442,10 @@ def _median_inlier_mean(cols: np.ndarray, valid: np.ndarray, tol_codes: float) -
         cv2.accumulate(ci, summ, mask=inl)
         ninl += inl[:, 0] > 0
     summ = summ.reshape(p, 3)
-    mean = np.where(ninl[:, None] > 0, summ / np.maximum(ninl, 1)[:, None], med)
+    # (Divided along the transposed, contiguous axis: numpy broadcasts over an axis of 3 slowly.)
+    mean = (summ.T / np.maximum(ninl, 1)).T
+    none = ninl == 0
+    mean[none] = med[none]
     res = np.clip(np.rint(mean), 0, 65535).astype(np.uint16)
     if dense:
         out = res
