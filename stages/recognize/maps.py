@@ -43,6 +43,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from pipeline.distance import euclidean_distance
+
 CANNY_SIGMA = 1.0
 """Standard deviation (canonical px) of Canny's own smoothing: one pixel, as is usual."""
 
@@ -139,8 +141,8 @@ def dilate(mask: torch.Tensor, radius: int) -> torch.Tensor:
 def distance_map(edges: torch.Tensor, alpha: float, delta_gamma: float) -> torch.Tensor:
     """Γ_M (eq. 5) of (P, H, W) bool edge maps → (P, H, W) float32 in [0, 1], same device.
 
-    Γ = exp(−d / α) with d the Euclidean distance to the nearest edge pixel (OpenCV's exact
-    distance transform, DIST_MASK_PRECISE), 0 beyond δΓ. Computed once per shot on the CPU.
+    Γ = exp(−d / α) with d the Euclidean distance to the nearest edge pixel (the exact distance
+    transform, `pipeline.distance`), 0 beyond δΓ. Computed once per shot on the CPU.
     """
     if edges.ndim != 3:
         raise ValueError(f"edges must be (P, H, W), got {tuple(edges.shape)}")
@@ -149,7 +151,7 @@ def distance_map(edges: torch.Tensor, alpha: float, delta_gamma: float) -> torch
     for i in range(len(e)):
         if not e[i].any():
             continue
-        d = cv2.distanceTransform((~e[i]).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        d = euclidean_distance((~e[i]).astype(np.uint8))
         out[i] = np.where(d <= delta_gamma, np.exp(-d / alpha), 0.0)
     return torch.as_tensor(out, device=edges.device)
 

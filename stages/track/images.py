@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from pipeline.bilinear import remap_points
+from pipeline.distance import euclidean_distance
 
 
 @dataclass(frozen=True)
@@ -75,8 +76,8 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
     pixel edge that the binary mask puts the boundary on.
     """
     m = mask.astype(np.uint8)
-    out = cv2.distanceTransform(1 - m, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    inside = cv2.distanceTransform(m, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    out = euclidean_distance(1 - m)
+    inside = euclidean_distance(m)
     return (np.where(m > 0, 0.5 - inside, out - 0.5)).astype(np.float32)
 
 
