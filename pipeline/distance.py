@@ -1,9 +1,9 @@
 """Exact Euclidean distance transform, the same in every process.
 
 cv2.distanceTransform (DIST_L2, DIST_MASK_PRECISE) gives the exact Euclidean distance to the
-nearest zero pixel, but rounded differently from one process to the next (OpenCV 5.1: a
-float32 ulp at some pixels, depending on where the buffers land in memory), so a capture run
-twice did not give the same track layer. The exact distance is the square root of an integer
+nearest zero pixel, but rounded differently from one process to the next (OpenCV 5.1.0: a
+float32 ulp at some pixels; within one process repeated calls agree, which points at memory
+layout, unconfirmed), so a capture run twice did not give the same track layer. The exact distance is the square root of an integer
 (dx² + dy²): rounding the squared value to that integer and taking the root again removes the
 noise, exactly, while the squared error stays under 0.5 (distances under 4096 px; farther
 values, e.g. OpenCV's huge value for an image without a zero pixel, are left as they are).
