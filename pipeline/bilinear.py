@@ -2,9 +2,10 @@
 
 cv2.remap on float32 data with float32 maps interpolates with float weights (no 1/32-pixel
 quantisation, unlike its 8-bit paths), at a fraction of the cost of four numpy gathers and
-their weights; it releases the GIL. Its maps are images: the points are laid out as one row
-(remap's cost goes with its rows: a column of the same points takes 2-3x as long), or folded
-into rows of 1024 past remap's limit of SHRT_MAX columns. The samples are the same either way.
+their weights; it releases the GIL. Its maps are images: the points are laid out as one row,
+or folded into rows of 1024 past remap's limit of SHRT_MAX columns. remap's cost goes with its
+rows: a column of the same points took 1.4-4.6x as long (`bench/bench_remap_layout.py`, which
+also checks that the samples are the same).
 """
 
 from __future__ import annotations

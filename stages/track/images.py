@@ -81,8 +81,10 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
     return (np.where(m > 0, 0.5 - inside, out - 0.5)).astype(np.float32)
 
 
-def contour_pixels(mask: np.ndarray, image_size: tuple[int, int], origin: tuple[int, int], limit: int) -> np.ndarray:
-    """(M, 2) points on the mask's outer boundary (pixel-edge midpoints), at most `limit`."""
+def contour_pixels(mask: np.ndarray, image_size: tuple[int, int], origin: tuple[int, int], limit: int,
+                   sdf: np.ndarray | None = None) -> np.ndarray:
+    """(M, 2) points on the mask's outer boundary (pixel-edge midpoints), at most `limit`.
+    `sdf`: the mask's `_with_gradient(signed_distance(mask))` when the caller has it already."""
     m = mask.astype(np.uint8)
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
@@ -90,8 +92,9 @@ def contour_pixels(mask: np.ndarray, image_size: tuple[int, int], origin: tuple[
     pts = np.concatenate([c[:, 0, :] for c in contours]).astype(np.float64)
     # Contour pixels are inside pixels on the boundary; move each half a pixel outwards along
     # the signed distance's gradient so the point sits on the pixel edge (the boundary).
-    sdf = signed_distance(mask)
-    gy, gx = np.gradient(sdf)
+    if sdf is None:
+        sdf = _with_gradient(signed_distance(mask))
+    gx, gy = sdf[..., 1], sdf[..., 2]
     ix, iy = pts[:, 0].astype(int), pts[:, 1].astype(int)
     g = np.stack([gx[iy, ix], gy[iy, ix]], axis=1)
     g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-6)
@@ -125,7 +128,7 @@ def frame_maps(
         mc = mask[y0:y1, x0:x1]
         area = int(mask.sum())
         sdf = _with_gradient(signed_distance(mc))
-        contour = contour_pixels(mc, (grey.shape[1], grey.shape[0]), (x0, y0), contour_limit)
+        contour = contour_pixels(mc, (grey.shape[1], grey.shape[0]), (x0, y0), contour_limit, sdf)
     return FrameMaps((x0, y0), np.stack(inten), sdf, np.zeros((0, 2)) if contour is None else contour, area)
 
 
